@@ -1,0 +1,99 @@
+"""One factory for every environment of the paper, ablations included."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import torch
+from torchrl.data import Unbounded
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    GymWrapper,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+    default_info_dict_reader,
+)
+
+from lrprl.envs import fetch_reach_joint  # noqa: F401  (registers lrprl/FetchReachJoint-v0)
+from lrprl.envs.entities import EntityGraph, entity_graph, robot_spec
+from lrprl.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
+
+OBS_KINDS = ("flat", "graph")
+BLOCK_MODES = ("lock", "zero_torque")
+
+
+def validate(
+    env: str,
+    obs: str = "flat",
+    occlude: Sequence[str] = (),
+    block: Sequence[str] = (),
+    block_mode: str = "lock",
+) -> tuple[EntityGraph, tuple[str, ...], tuple[str, ...]]:
+    """Check every name before anything runs; raise ``ValueError`` listing the valid ones."""
+    graph = entity_graph(robot_spec(env).name)
+    if obs not in OBS_KINDS:
+        raise ValueError(f"unknown observation kind {obs!r}; valid: {', '.join(OBS_KINDS)}")
+    if block_mode not in BLOCK_MODES:
+        raise ValueError(f"unknown block mode {block_mode!r}; valid: {', '.join(BLOCK_MODES)}")
+    return graph, graph.check_entities(occlude), graph.check_joints(block)
+
+
+def make_env(
+    env: str,
+    obs: str = "flat",
+    occlude: Sequence[str] = (),
+    block: Sequence[str] = (),
+    block_mode: str = "lock",
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+    max_episode_steps: int | None = None,
+    gravity_compensation: bool = False,
+) -> TransformedEnv:
+    """Build the TorchRL env for ``env`` (``walker2d``/``fetch_reach`` or a gymnasium id).
+
+    Args:
+        obs: ``flat`` (``"observation"``) or ``graph`` (adds the ``"graph"`` keys, see :class:`ToGraph`).
+        occlude: entities whose dims are removed from the observation.
+        block: joints (action elements, by entity name) that are blocked.
+        block_mode: ``lock`` (range locked in the model, the authors' broken joint) or
+            ``zero_torque`` (their action element is sent as 0).
+        max_episode_steps: override the gymnasium time limit (e.g. the authors' 200-step Walker).
+        gravity_compensation: FetchReachJoint only; MuJoCo ``gravcomp`` on the arm bodies.
+
+    The returned env carries ``env.entity_graph``: the (possibly occluded) graph it observes.
+    """
+    graph, occlude, block = validate(env, obs, occlude, block, block_mode)
+    robot = robot_spec(env)
+    kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
+    if robot.name == "fetch_reach":
+        kwargs["gravity_compensation"] = gravity_compensation
+    elif gravity_compensation:
+        raise ValueError("gravity_compensation applies to fetch_reach only")
+    gym_env = gym.make(robot.env_id, **kwargs)
+    actions = [graph.action_names.index(j) for j in block]
+    if block and block_mode == "lock":
+        model = gym_env.unwrapped.model
+        lock_joints(model, [int(model.actuator_trnid[a, 0]) for a in actions])
+    base = GymWrapper(gym_env, device=device)
+    if robot.goal:
+        base.set_info_dict_reader(
+            default_info_dict_reader(
+                ["is_success"], spec=[Unbounded(shape=(), dtype=torch.bool, device=device)]
+            )
+        )
+    transforms = [DoubleToFloat(), StepCounter(), RewardSum()]
+    if block and block_mode == "zero_torque":
+        transforms.append(ZeroTorque(actions))
+    if occlude:
+        transforms.append(OccludeEntities(graph, occlude))
+    observed = graph.without(occlude)
+    if obs == "graph":
+        transforms.append(ToGraph(observed))
+    out = TransformedEnv(base, Compose(*transforms))
+    out.entity_graph = observed
+    if seed is not None:
+        out.set_seed(seed)
+    return out

@@ -1,0 +1,111 @@
+"""Graph, occlusion and blocking transforms on the real environments."""
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from lrprl.envs import entity_graph, make_env
+from lrprl.transforms import ToGraph
+
+ROBOTS = ["walker2d", "fetch_reach"]
+
+
+def _rollout(env, actions):
+    env.set_seed(0)
+    td = env.reset()
+    out = [td["observation"]]
+    for a in actions:
+        td["action"] = a
+        td = env.step(td)["next"]
+        out.append(td["observation"])
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("obs", ["flat", "graph"])
+def test_specs_hold_and_reset_and_step_have_the_same_keys(robot, obs):
+    env = make_env(robot, obs, occlude=[entity_graph(robot).entities[1]], seed=0)
+    check_env_specs(env)
+    reset = env.reset()
+    step = env.rand_step(reset.clone())["next"]
+    reset_keys = set(reset.keys(True, True)) - {"action"}
+    assert reset_keys <= set(step.keys(True, True)) | {"done", "terminated", "truncated"}
+    if obs == "graph":
+        assert ("graph", "edges") in reset_keys and ("graph", "edges") in set(step.keys(True, True))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_graph_shapes_and_values(robot):
+    g = entity_graph(robot)
+    env = make_env(robot, "graph", seed=1)
+    td = env.rollout(4)
+    edges, x = td["graph", "edges"], td["observation"]
+    assert edges.shape == (4, len(g.senders), g.edge_dim)
+    assert td["graph", "nodes"].shape == (4, g.n_nodes, 0)
+    assert td["graph", "globals"].shape == (4, len(g.global_index))
+    for k, row in enumerate(g.edge_index):
+        for f, i in enumerate(row):
+            expected = x[:, i] if i >= 0 else torch.zeros(4)
+            assert torch.equal(edges[:, k, f], expected)
+
+
+def test_to_graph_is_batched_over_any_leading_dims():
+    g = entity_graph("fetch_reach")
+    x = torch.randn(5, 3, g.obs_dim)
+    edges, nodes, globals_ = ToGraph(g).graph_of(x)
+    assert edges.shape == (5, 3, 7, 2) and nodes.shape == (5, 3, 8, 0)
+    assert torch.equal(globals_, x[..., 14:])
+    assert torch.equal(edges[..., 3, :], x[..., 6:8])
+
+
+@pytest.mark.parametrize(
+    "robot, entity", [("walker2d", "torso"), ("walker2d", "leg_left"), ("fetch_reach", "goal")]
+)
+def test_occlusion_removes_exactly_the_entity_dims(robot, entity):
+    g = entity_graph(robot)
+    actions = torch.rand(6, len(g.action_names)) * 2 - 1
+    full = _rollout(make_env(robot), actions)
+    occluded = _rollout(make_env(robot, occlude=[entity]), actions)
+    kept = [i for i in range(g.obs_dim) if i not in g.obs_indices[entity]]
+    assert occluded.shape[-1] == g.obs_dim - len(g.obs_indices[entity])
+    torch.testing.assert_close(occluded, full[:, kept])
+
+
+def test_occluded_graph_drops_the_edge_or_the_goal():
+    env = make_env("walker2d", "graph", occlude=["thigh"])
+    assert env.entity_graph.edge_entities == ("torso", "leg", "foot", "thigh_left", "leg_left", "foot_left")
+    assert env.reset()["graph", "edges"].shape == (6, 5)
+    env = make_env("fetch_reach", "graph", occlude=["goal"])
+    assert env.reset()["graph", "globals"].shape == (0,)
+
+
+@pytest.mark.parametrize(
+    "robot, joint", [("walker2d", "leg"), ("walker2d", "thigh_left"), ("fetch_reach", "elbow_flex")]
+)
+def test_a_locked_joint_stays_put_while_the_others_move(robot, joint):
+    env = make_env(robot, block=[joint], block_mode="lock", seed=0)
+    g = env.entity_graph
+    obs = env.rollout(150, break_when_any_done=False)["next", "observation"]
+    q = {j: obs[:, g.obs_indices[j][0]] for j in g.action_names}
+    span = {j: (v.max() - v.min()).item() for j, v in q.items()}
+    assert span[joint] < 0.02, span  # the reset noise is ±0.005
+    assert sorted(span.values())[-2] > 0.2, span  # the free joints do move under random torques
+
+
+def test_zero_torque_sends_zero_to_the_simulator_and_keeps_the_action():
+    env = make_env("fetch_reach", block=["elbow_flex", "wrist_roll"], block_mode="zero_torque", seed=0)
+    td = env.reset()
+    td["action"] = torch.ones(7)
+    td = env.step(td)
+    ctrl = env.base_env._env.unwrapped.data.ctrl
+    assert list(ctrl) == [0.5, 0.5, 0.5, 0.0, 0.5, 0.5, 0.0]
+    assert torch.equal(td["action"], torch.ones(7))  # the stored action is the policy's
+
+
+def test_walker_zero_torque_reaches_mujoco_ctrl():
+    env = make_env("walker2d", block=["foot"], block_mode="zero_torque", seed=0)
+    td = env.reset()
+    td["action"] = -torch.ones(6)
+    env.step(td)
+    assert env.base_env._env.unwrapped.data.ctrl[2] == 0.0
+    assert (env.base_env._env.unwrapped.data.ctrl[[0, 1, 3, 4, 5]] == -1.0).all()
