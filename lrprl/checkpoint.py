@@ -1,0 +1,95 @@
+"""Atomic checkpoints of a training run.
+
+Layout under ``<run>/checkpoints/``: one folder per checkpoint, named by its frame count, holding
+``state.pt`` (networks, optimiser, log-alpha, RNG, counters) and ``replay.pt`` (the filled part
+of the replay buffer, oldest transition first), both loaded with ``weights_only=True``. A checkpoint is written into a temporary
+folder and renamed into place, then ``latest.json`` is replaced atomically, then older folders
+are removed — a kill at any moment leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import torch
+
+LATEST = "latest.json"
+
+
+class CheckpointError(RuntimeError):
+    pass
+
+
+def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer) -> Path:
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    tmp = ckpt_dir / f".tmp-{frames}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    torch.save(state, tmp / "state.pt")
+    _save_buffer(replay_buffer, tmp / "replay.pt")
+    final = ckpt_dir / f"{frames:012d}"
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+    _write_json_atomic(ckpt_dir / LATEST, {"frames": frames, "path": final.name})
+    for old in ckpt_dir.iterdir():
+        if old.is_dir() and old != final:
+            shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data))
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def latest(ckpt_dir: Path) -> Path | None:
+    """The newest complete checkpoint folder, or None. Falls back to scanning if latest.json is bad."""
+    if not ckpt_dir.is_dir():
+        return None
+    try:
+        folder = ckpt_dir / json.loads((ckpt_dir / LATEST).read_text())["path"]
+        if (folder / "state.pt").is_file():
+            return folder
+    except (OSError, ValueError, KeyError):
+        pass
+    complete = sorted(p for p in ckpt_dir.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "state.pt").is_file())
+    return complete[-1] if complete else None
+
+
+def load(folder: Path, replay_buffer) -> dict:
+    """Load ``state.pt`` safely and the replay buffer into ``replay_buffer``; clear error if corrupt."""
+    try:
+        state = torch.load(folder / "state.pt", weights_only=True, map_location="cpu")
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {folder} is unreadable ({type(e).__name__}: {e})") from e
+    try:
+        _load_buffer(replay_buffer, folder / "replay.pt")
+    except Exception as e:
+        raise CheckpointError(f"replay buffer in {folder} is unreadable ({type(e).__name__}: {e})") from e
+    return state
+
+
+def _save_buffer(buffer, path: Path) -> None:
+    """Save only the filled transitions, oldest first (so re-adding them restores the ring order)."""
+    n = len(buffer)
+    if n == 0:
+        torch.save({"n": 0}, path)
+        return
+    data = buffer.storage.get(torch.arange(n))
+    if n == buffer.storage.max_size:  # full ring: the next write (the oldest) is at write_count % n
+        data = data.roll(-(buffer.write_count % n), dims=0)
+    torch.save({"n": n, "data": data.to_dict()}, path)
+
+
+def _load_buffer(buffer, path: Path) -> None:
+    from tensordict import TensorDict
+
+    saved = torch.load(path, weights_only=True, map_location="cpu")
+    if saved["n"]:
+        buffer.extend(TensorDict(saved["data"], batch_size=[saved["n"]]).to(buffer.storage.device))

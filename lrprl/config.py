@@ -1,0 +1,92 @@
+"""Hydra structured configs: the schema every ``conf/`` file and command-line override is checked against.
+
+The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablation``
+(lrprl.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget`` (run lengths).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+from hydra.core.config_store import ConfigStore
+
+
+class NetKind(Enum):
+    gn = "gn"
+    mlp = "mlp"
+
+
+class AblationKind(Enum):
+    none = "none"
+    occlude = "occlude"
+    block = "block"
+
+
+class BlockMode(Enum):
+    lock = "lock"
+    zero_torque = "zero_torque"
+
+
+@dataclass
+class EnvConfig:
+    name: str = "fetch_reach"  # walker2d | fetch_reach (or their gymnasium ids)
+    max_episode_steps: int | None = None  # None: the env's own limit (Walker2d 1000, FetchReach 50)
+    gravity_compensation: bool = False  # fetch_reach only
+
+
+@dataclass
+class NetConfig:
+    kind: NetKind = NetKind.gn
+    gn_hidden: list[int] = field(default_factory=lambda: [256, 128])
+    mlp_hidden: list[int] = field(default_factory=lambda: [256, 256])
+
+
+@dataclass
+class AblationConfig:
+    kind: AblationKind = AblationKind.none
+    entities: list[str] = field(default_factory=list)  # occlude: entity names
+    joints: list[str] = field(default_factory=list)  # block: joint names
+    mode: BlockMode = BlockMode.lock
+
+
+@dataclass
+class SACConfig:
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    utd: float = 1.0  # gradient updates per environment frame
+    alpha_init: float = 1.0
+
+
+@dataclass
+class BudgetConfig:
+    total_frames: int = 20_000
+    init_random_frames: int = 2_000
+    frames_per_batch: int = 50
+    eval_every: int = 2_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 5_000
+    final_k: int = 3  # final performance = mean eval return over the last K evaluations
+
+
+@dataclass
+class TrainConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    net: NetConfig = field(default_factory=NetConfig)
+    ablation: AblationConfig = field(default_factory=AblationConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    seed: int = 0
+    device: str = "auto"  # auto (CUDA where present) | cpu | cuda | cuda:N
+    torch_threads: int = 0  # 0: leave torch's default
+    progress: bool = True
+
+
+def register() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    for group, node in [("env", EnvConfig), ("net", NetConfig), ("ablation", AblationConfig), ("budget", BudgetConfig)]:
+        cs.store(group=group, name=f"{group}_schema", node=node)

@@ -1,0 +1,309 @@
+"""Phase one of the paper: Soft Actor-Critic with GN (or MLP) function approximators.
+
+TorchRL ``SACLoss`` (Haarnoja et al. 2018b, automatic temperature), twin Q, no value net::
+
+    J_Q(θ_i) = E[(Q_θi(s, a) − y)²],   y = r + γ (1 − d) (min_j Q_θ̄j(s', a') − α log π(a'|s')),  a' ~ π(·|s')
+    J_π(ψ)   = E[α log π(ã|s) − min_i Q_θi(s, ã)],                                            ã ~ π(·|s)
+    J(α)     = −E[log α · (log π(ã|s) + H̄)],  H̄ = −|A|
+    θ̄_i ← τ θ_i + (1 − τ) θ̄_i                                                          (SoftUpdate)
+
+One Adam step on the three losses per update, ``utd`` updates per collected frame after
+``init_random_frames`` uniformly random frames. Evaluation: ``eval_episodes`` episodes of the
+deterministic policy ``a = tanh(μ(s))``. See :func:`train` for the files a run writes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SACLoss, SoftUpdate
+from tqdm import tqdm
+
+from lrprl import checkpoint
+from lrprl.envs import make_env, validate
+from lrprl.logging import MCAPLogger, McapWriter, read_log, write_log
+from lrprl.nets import build_actor_critic
+
+RESULT = "result.json"
+LOG = "run.mcap"
+CHECKPOINTS = "checkpoints"
+EVAL_SEED_OFFSET = 1_000_003
+
+
+class DivergedError(FloatingPointError):
+    pass
+
+
+def plain_config(cfg) -> dict:
+    """The resolved config as plain JSON-able data (enums as their names)."""
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    return dict(cfg)
+
+
+def config_hash(config: dict) -> str:
+    """sha256 of the config minus fields that do not change the result (progress bar)."""
+    relevant = {k: v for k, v in config.items() if k not in ("progress",)}
+    return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def env_kwargs(config: dict) -> dict:
+    """Arguments of :func:`lrprl.envs.make_env` for a run config; checks every name first."""
+    ablation, env = config["ablation"], config["env"]
+    kind = ablation["kind"]
+    occlude = list(ablation["entities"]) if kind == "occlude" else []
+    block = list(ablation["joints"]) if kind == "block" else []
+    if kind == "occlude" and not occlude:
+        raise ValueError("ablation=occlude needs ablation.entities=[...]")
+    if kind == "block" and not block:
+        raise ValueError("ablation=block needs ablation.joints=[...]")
+    kwargs = dict(
+        env=env["name"],
+        obs="graph" if config["net"]["kind"] == "gn" else "flat",
+        occlude=occlude,
+        block=block,
+        block_mode=ablation["mode"],
+        max_episode_steps=env["max_episode_steps"],
+        gravity_compensation=env["gravity_compensation"],
+    )
+    validate(kwargs["env"], kwargs["obs"], occlude, block, kwargs["block_mode"])
+    return kwargs
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def build(config: dict, device: torch.device):
+    """Envs, actor, critic, loss, target updater, optimiser and replay buffer of a run."""
+    kwargs = env_kwargs(config)
+    env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
+    net, sac = config["net"], config["sac"]
+    actor, qvalue = build_actor_critic(
+        net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
+    )
+    loss = SACLoss(
+        actor.to(device),
+        qvalue.to(device),
+        num_qvalue_nets=2,
+        loss_function="l2",
+        alpha_init=sac["alpha_init"],
+        target_entropy="auto",
+        delay_qvalue=True,
+    )
+    loss.make_value_estimator(gamma=sac["gamma"])
+    target = SoftUpdate(loss, tau=sac["tau"])
+    optimizer = torch.optim.Adam(
+        [
+            {"params": list(loss.actor_network_params.flatten_keys().values())},
+            {"params": list(loss.qvalue_network_params.flatten_keys().values())},
+            {"params": [loss.log_alpha]},
+        ],
+        lr=sac["lr"],
+    )
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(sac["buffer_size"], device=device), batch_size=sac["batch_size"]
+    )
+    return env, eval_env, actor, loss, target, optimizer, buffer
+
+
+def update(loss: SACLoss, target: SoftUpdate, optimizer, batch: TensorDictBase) -> TensorDictBase:
+    """One SAC gradient step on a sampled batch; raises :class:`DivergedError` on a non-finite loss."""
+    out = loss(batch)
+    total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+    if not torch.isfinite(total):
+        raise DivergedError(f"non-finite SAC loss: {out.select('loss_actor', 'loss_qvalue', 'loss_alpha').to_dict()}")
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    optimizer.step()
+    target.step()
+    return out.detach()
+
+
+@torch.no_grad()
+def evaluate(env, actor, episodes: int) -> dict:
+    """Mean return, length and final-step success of ``episodes`` deterministic episodes."""
+    returns, lengths, successes = [], [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(episodes):
+            td = env.rollout(max_steps=10**7, policy=actor, break_when_any_done=True)
+            returns.append(td["next", "reward"].sum().item())
+            lengths.append(td.shape[0])
+            if ("next", "is_success") in td.keys(True):
+                successes.append(float(td["next", "is_success"][-1]))
+    out = {"return": sum(returns) / episodes, "length": sum(lengths) / episodes}
+    if successes:
+        out["success"] = sum(successes) / episodes
+    return out
+
+
+def read_result(run_dir: Path) -> dict | None:
+    try:
+        return json.loads((Path(run_dir) / RESULT).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _write_result(run_dir: Path, result: dict) -> None:
+    tmp = run_dir / (RESULT + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, run_dir / RESULT)
+
+
+def _open_log(run_dir: Path, metadata: dict, resume_frames: int | None) -> McapWriter:
+    """A fresh log, or — when resuming — the old log's messages up to the checkpoint, then new ones."""
+    path, prev = run_dir / LOG, run_dir / ("prev-" + LOG)
+    if resume_frames is None or not (path.exists() or prev.exists()):
+        return McapWriter(path, metadata)
+    if not prev.exists():  # (if it exists, an earlier resume was killed while copying: use it)
+        os.replace(path, prev)
+    old = read_log(prev)
+    kept = [m for m in old.messages if m[2].get("frame", 0) <= resume_frames]
+    old.metadata.update(metadata)
+    writer = write_log(path, old, kept)
+    writer.log("/resume", {"frame": resume_frames, "previous_log": old.error or "complete", "dropped": len(old.messages) - len(kept)})
+    writer.flush()
+    prev.unlink()
+    return writer
+
+
+def train(cfg, run_dir) -> dict:
+    """Train one agent in ``run_dir``; resume from its last checkpoint if there is one.
+
+    Writes ``run.mcap`` (topics ``/train``, ``/episode``, ``/eval``, ``/perf``, ``/resume``; the
+    resolved config as metadata ``config``), ``result.json`` (status done|diverged|failed, final
+    performance = mean eval return of the last ``final_k`` evaluations, the eval curve, config
+    hash) and ``checkpoints/``. A run whose ``result.json`` is ``done`` for the same config is not
+    trained again.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config = plain_config(cfg)
+    chash = config_hash(config)
+    previous = read_result(run_dir)
+    if previous and previous.get("status") == "done" and previous.get("config_hash") == chash:
+        return previous
+    budget, sac = config["budget"], config["sac"]
+    if config["torch_threads"]:
+        torch.set_num_threads(config["torch_threads"])
+    device = resolve_device(config["device"])
+    torch.manual_seed(config["seed"])
+    env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
+
+    progress = {"frames": 0, "episodes": 0, "updates": 0, "evals": []}
+    ckpt = checkpoint.latest(run_dir / CHECKPOINTS)
+    if ckpt is not None:
+        state = checkpoint.load(ckpt, buffer)
+        loss.load_state_dict(state["loss"])
+        optimizer.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["torch_rng"])
+        progress = state["progress"]
+    frames = progress["frames"]
+    env.set_seed(config["seed"] + frames)
+    eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
+    metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
+    writer = _open_log(run_dir, metadata, frames if ckpt is not None else None)
+    logger = MCAPLogger(writer)
+    result = {"status": "running", "config_hash": chash, "config": config}
+    graph_only = [k for k in ("observation",) if config["net"]["kind"] == "gn"]
+    collector = None
+    try:
+        remaining = budget["total_frames"] - frames
+        if remaining > 0:
+            collector = Collector(
+                env,
+                actor,
+                frames_per_batch=budget["frames_per_batch"],
+                total_frames=remaining,
+                init_random_frames=max(0, budget["init_random_frames"] - frames),
+                device=device,
+            )
+            bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
+            tick, tick_frames = time.perf_counter(), frames
+            for batch in collector:
+                batch = batch.reshape(-1)
+                buffer.extend(batch.exclude(*graph_only, *[("next", k) for k in graph_only]))
+                before, frames = frames, frames + batch.numel()
+                done = batch["next", "done"].squeeze(-1)
+                for ret, length in zip(batch["next", "episode_reward"][done], batch["next", "step_count"][done]):
+                    progress["episodes"] += 1
+                    logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, frames)
+                if frames > budget["init_random_frames"]:
+                    for _ in range(max(1, round(batch.numel() * sac["utd"]))):
+                        out = update(loss, target, optimizer, buffer.sample().to(device))
+                        progress["updates"] += 1
+                    logger.log_metrics(
+                        {
+                            "train/loss_actor": out["loss_actor"].item(),
+                            "train/loss_qvalue": out["loss_qvalue"].item(),
+                            "train/loss_alpha": out["loss_alpha"].item(),
+                            "train/alpha": out["alpha"].item(),
+                            "train/entropy": out["entropy"].item(),
+                            "train/updates": progress["updates"],
+                        },
+                        frames,
+                    )
+                if _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]:
+                    ev = {"frame": frames, **evaluate(eval_env, actor, budget["eval_episodes"])}
+                    progress["evals"].append(ev)
+                    logger.log_metrics({f"eval/{k}": v for k, v in ev.items() if k != "frame"}, frames)
+                    bar.set_postfix(eval_return=f"{ev['return']:.2f}")
+                now = time.perf_counter()
+                logger.log_metrics({"perf/frames_per_s": (frames - tick_frames) / max(now - tick, 1e-9)}, frames)
+                tick, tick_frames = now, frames
+                bar.update(frames - before)
+                progress["frames"] = frames
+                if _crossed(before, frames, budget["checkpoint_every"]) or frames >= budget["total_frames"]:
+                    writer.flush()
+                    state = {
+                        "loss": loss.state_dict(),
+                        "optimizer": optimizer.state_dict(),
+                        "torch_rng": torch.get_rng_state(),
+                        "progress": progress,
+                    }
+                    checkpoint.save(run_dir / CHECKPOINTS, frames, state, buffer)
+            bar.close()
+        result.update(status="done", **_summary(progress, budget["final_k"]))
+    except DivergedError as e:
+        result.update(status="diverged", error=str(e), **_summary(progress, budget["final_k"]))
+    except BaseException as e:
+        result.update(status="failed", error=f"{type(e).__name__}: {e}", **_summary(progress, budget["final_k"]))
+        raise
+    finally:
+        if collector is not None:
+            collector.shutdown()
+        writer.close()
+        _write_result(run_dir, result)
+    return result
+
+
+def _crossed(before: int, after: int, every: int) -> bool:
+    return every > 0 and after // every > before // every
+
+
+def _summary(progress: dict, final_k: int) -> dict:
+    evals = progress["evals"]
+    last = evals[-final_k:] if evals else []
+    out = {
+        "frames": progress["frames"],
+        "episodes": progress["episodes"],
+        "updates": progress["updates"],
+        "final_performance": sum(e["return"] for e in last) / len(last) if last else math.nan,
+        "eval_curve": evals,
+    }
+    if last and "success" in last[0]:
+        out["final_success"] = sum(e["success"] for e in last) / len(last)
+    return out
