@@ -4,7 +4,8 @@ Layout under ``<run>/checkpoints/``: one folder per checkpoint, named by its fra
 ``state.pt`` (networks, optimiser, log-alpha, RNG, counters) and ``replay.pt`` (the filled part
 of the replay buffer, oldest transition first), both loaded with ``weights_only=True``. A checkpoint is written into a temporary
 folder and renamed into place, then ``latest.json`` is replaced atomically, then older folders
-are removed — a kill at any moment leaves the previous checkpoint intact.
+are removed, keeping the newest ``KEEP`` — a kill at any moment leaves the previous checkpoint
+intact, and a corrupt newest checkpoint falls back to the one before it (:func:`restore`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import torch
 
 LATEST = "latest.json"
+KEEP = 2
 
 
 class CheckpointError(RuntimeError):
@@ -34,10 +36,20 @@ def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer) -> Path:
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
     _write_json_atomic(ckpt_dir / LATEST, {"frames": frames, "path": final.name})
-    for old in ckpt_dir.iterdir():
-        if old.is_dir() and old != final:
-            shutil.rmtree(old, ignore_errors=True)
+    for old in _complete(ckpt_dir)[:-KEEP]:
+        shutil.rmtree(old, ignore_errors=True)
+    for tmp_left in ckpt_dir.glob(".tmp-*"):
+        shutil.rmtree(tmp_left, ignore_errors=True)
     return final
+
+
+def _complete(ckpt_dir: Path) -> list[Path]:
+    """Checkpoint folders holding a state file, oldest first."""
+    return sorted(
+        p
+        for p in ckpt_dir.iterdir()
+        if p.is_dir() and not p.name.startswith(".") and (p / "state.pt").is_file()
+    )
 
 
 def _write_json_atomic(path: Path, data: dict) -> None:
@@ -58,8 +70,27 @@ def latest(ckpt_dir: Path) -> Path | None:
             return folder
     except (OSError, ValueError, KeyError):
         pass
-    complete = sorted(p for p in ckpt_dir.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "state.pt").is_file())
+    complete = _complete(ckpt_dir)
     return complete[-1] if complete else None
+
+
+def restore(ckpt_dir: Path, replay_buffer) -> tuple[Path, dict, list[str]] | None:
+    """Load the newest readable checkpoint: ``(folder, state, [problems with newer ones])``, or None.
+
+    Raises :class:`CheckpointError` listing every problem when checkpoints exist but none loads.
+    """
+    if not ckpt_dir.is_dir():
+        return None
+    problems = []
+    for folder in reversed(_complete(ckpt_dir)):
+        try:
+            replay_buffer.empty()
+            return folder, load(folder, replay_buffer), problems
+        except CheckpointError as e:
+            problems.append(str(e))
+    if problems:
+        raise CheckpointError("no readable checkpoint: " + "; ".join(problems))
+    return None
 
 
 def load(folder: Path, replay_buffer) -> dict:

@@ -85,8 +85,19 @@ class TrainConfig:
     progress: bool = True
 
 
+def ablation_tag(kind, entities, joints, mode) -> str:
+    """A run-directory name for an ablation: ``none``, ``occlude-torso``, ``block-lock-foot+leg``."""
+    kind = getattr(kind, "name", kind)
+    if kind == "occlude":
+        return "occlude-" + "+".join(entities)
+    if kind == "block":
+        return f"block-{getattr(mode, 'name', mode)}-" + "+".join(joints)
+    return "none"
+
+
 def register() -> None:
-    cs = ConfigStore.instance()
-    cs.store(name="train_schema", node=TrainConfig)
-    for group, node in [("env", EnvConfig), ("net", NetConfig), ("ablation", AblationConfig), ("budget", BudgetConfig)]:
-        cs.store(group=group, name=f"{group}_schema", node=node)
+    """Register the schema (``train_schema``) and the ``lrprl.tag`` resolver used by ``conf/train.yaml``."""
+    ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+    from omegaconf import OmegaConf
+
+    OmegaConf.register_new_resolver("lrprl.tag", ablation_tag, replace=True)

@@ -48,7 +48,7 @@ class DivergedError(FloatingPointError):
 def plain_config(cfg) -> dict:
     """The resolved config as plain JSON-able data (enums as their names)."""
     if isinstance(cfg, DictConfig):
-        return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+        return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True, throw_on_missing=True)
     return dict(cfg)
 
 
@@ -125,7 +125,9 @@ def update(loss: SACLoss, target: SoftUpdate, optimizer, batch: TensorDictBase) 
     out = loss(batch)
     total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
     if not torch.isfinite(total):
-        raise DivergedError(f"non-finite SAC loss: {out.select('loss_actor', 'loss_qvalue', 'loss_alpha').to_dict()}")
+        raise DivergedError(
+            f"non-finite SAC loss: {out.select('loss_actor', 'loss_qvalue', 'loss_alpha').to_dict()}"
+        )
     optimizer.zero_grad(set_to_none=True)
     total.backward()
     optimizer.step()
@@ -174,7 +176,14 @@ def _open_log(run_dir: Path, metadata: dict, resume_frames: int | None) -> McapW
     kept = [m for m in old.messages if m[2].get("frame", 0) <= resume_frames]
     old.metadata.update(metadata)
     writer = write_log(path, old, kept)
-    writer.log("/resume", {"frame": resume_frames, "previous_log": old.error or "complete", "dropped": len(old.messages) - len(kept)})
+    writer.log(
+        "/resume",
+        {
+            "frame": resume_frames,
+            "previous_log": old.error or "complete",
+            "dropped": len(old.messages) - len(kept),
+        },
+    )
     writer.flush()
     prev.unlink()
     return writer
@@ -204,23 +213,25 @@ def train(cfg, run_dir) -> dict:
     env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
 
     progress = {"frames": 0, "episodes": 0, "updates": 0, "evals": []}
-    ckpt = checkpoint.latest(run_dir / CHECKPOINTS)
-    if ckpt is not None:
-        state = checkpoint.load(ckpt, buffer)
-        loss.load_state_dict(state["loss"])
-        optimizer.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["torch_rng"])
-        progress = state["progress"]
-    frames = progress["frames"]
-    env.set_seed(config["seed"] + frames)
-    eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
-    metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
-    writer = _open_log(run_dir, metadata, frames if ckpt is not None else None)
-    logger = MCAPLogger(writer)
     result = {"status": "running", "config_hash": chash, "config": config}
     graph_only = [k for k in ("observation",) if config["net"]["kind"] == "gn"]
-    collector = None
+    collector = writer = None
     try:
+        restored = checkpoint.restore(run_dir / CHECKPOINTS, buffer)
+        if restored is not None:
+            folder, state, skipped = restored
+            loss.load_state_dict(state["loss"])
+            optimizer.load_state_dict(state["optimizer"])
+            torch.set_rng_state(state["torch_rng"])
+            progress = state["progress"]
+        frames = progress["frames"]
+        env.set_seed(config["seed"] + frames)
+        eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
+        metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
+        writer = _open_log(run_dir, metadata, frames if restored is not None else None)
+        if restored is not None and skipped:
+            writer.log("/resume", {"frame": frames, "skipped_checkpoints": skipped})
+        logger = MCAPLogger(writer)
         remaining = budget["total_frames"] - frames
         if remaining > 0:
             collector = Collector(
@@ -230,15 +241,20 @@ def train(cfg, run_dir) -> dict:
                 total_frames=remaining,
                 init_random_frames=max(0, budget["init_random_frames"] - frames),
                 device=device,
+                auto_register_policy_transforms=False,  # the policies are feed-forward
             )
-            bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
+            bar = tqdm(
+                total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame"
+            )
             tick, tick_frames = time.perf_counter(), frames
             for batch in collector:
                 batch = batch.reshape(-1)
                 buffer.extend(batch.exclude(*graph_only, *[("next", k) for k in graph_only]))
                 before, frames = frames, frames + batch.numel()
                 done = batch["next", "done"].squeeze(-1)
-                for ret, length in zip(batch["next", "episode_reward"][done], batch["next", "step_count"][done]):
+                for ret, length in zip(
+                    batch["next", "episode_reward"][done], batch["next", "step_count"][done]
+                ):
                     progress["episodes"] += 1
                     logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, frames)
                 if frames > budget["init_random_frames"]:
@@ -262,7 +278,9 @@ def train(cfg, run_dir) -> dict:
                     logger.log_metrics({f"eval/{k}": v for k, v in ev.items() if k != "frame"}, frames)
                     bar.set_postfix(eval_return=f"{ev['return']:.2f}")
                 now = time.perf_counter()
-                logger.log_metrics({"perf/frames_per_s": (frames - tick_frames) / max(now - tick, 1e-9)}, frames)
+                logger.log_metrics(
+                    {"perf/frames_per_s": (frames - tick_frames) / max(now - tick, 1e-9)}, frames
+                )
                 tick, tick_frames = now, frames
                 bar.update(frames - before)
                 progress["frames"] = frames
@@ -280,12 +298,15 @@ def train(cfg, run_dir) -> dict:
     except DivergedError as e:
         result.update(status="diverged", error=str(e), **_summary(progress, budget["final_k"]))
     except BaseException as e:
-        result.update(status="failed", error=f"{type(e).__name__}: {e}", **_summary(progress, budget["final_k"]))
+        result.update(
+            status="failed", error=f"{type(e).__name__}: {e}", **_summary(progress, budget["final_k"])
+        )
         raise
     finally:
         if collector is not None:
             collector.shutdown()
-        writer.close()
+        if writer is not None:
+            writer.close()
         _write_result(run_dir, result)
     return result
 

@@ -33,7 +33,9 @@ def _schema_of(message: Mapping[str, Any]) -> dict:
 class McapWriter:
     """Append-only writer of JSON messages; one channel (and schema) per topic."""
 
-    def __init__(self, path: str | os.PathLike, metadata: Mapping[str, Mapping[str, str]] = (), flush_every_s=2.0):
+    def __init__(
+        self, path: str | os.PathLike, metadata: Mapping[str, Mapping[str, str]] = (), flush_every_s=2.0
+    ):
         self.path = os.fspath(path)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)
@@ -48,11 +50,17 @@ class McapWriter:
         message = {k: _plain(v) for k, v in message.items()}
         if topic not in self._channels:
             schema = self._writer.register_schema(
-                name=topic.strip("/") or "root", encoding="jsonschema", data=json.dumps(_schema_of(message)).encode()
+                name=topic.strip("/") or "root",
+                encoding="jsonschema",
+                data=json.dumps(_schema_of(message)).encode(),
             )
-            self._channels[topic] = self._writer.register_channel(topic, message_encoding="json", schema_id=schema)
+            self._channels[topic] = self._writer.register_channel(
+                topic, message_encoding="json", schema_id=schema
+            )
         now = time.time_ns() if log_time_ns is None else log_time_ns
-        self._writer.add_message(self._channels[topic], log_time=now, data=json.dumps(message).encode(), publish_time=now)
+        self._writer.add_message(
+            self._channels[topic], log_time=now, data=json.dumps(message).encode(), publish_time=now
+        )
         if time.monotonic() - self._last_flush > self._flush_every:
             self.flush()
 
@@ -131,7 +139,9 @@ def read_log(path: str | os.PathLike) -> LogContents:
     return out
 
 
-def write_log(path, contents: LogContents, messages: Iterable[tuple[str, int, dict]] | None = None) -> McapWriter:
+def write_log(
+    path, contents: LogContents, messages: Iterable[tuple[str, int, dict]] | None = None
+) -> McapWriter:
     """Start a new log at ``path`` holding ``contents`` (or only ``messages``); returns the open writer."""
     writer = McapWriter(path, contents.metadata)
     for topic, t, m in contents.messages if messages is None else messages:

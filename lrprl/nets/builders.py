@@ -45,7 +45,9 @@ class GNQValue(nn.Module):
     def __init__(self, graph: EntityGraph, n_actions: int, hidden=(256, 128), embed=64, mlp=(256, 256)):
         super().__init__()
         self.gn = gn_of(graph, {"embedding": embed}, hidden)
-        self.mlp = MLP(in_features=embed + n_actions, out_features=1, num_cells=list(mlp), activation_class=nn.ReLU)
+        self.mlp = MLP(
+            in_features=embed + n_actions, out_features=1, num_cells=list(mlp), activation_class=nn.ReLU
+        )
 
     def forward(self, edges, nodes, globals_, action):
         (embedding,) = self.gn(edges, nodes, globals_)
@@ -57,7 +59,9 @@ class MLPPolicy(nn.Module):
 
     def __init__(self, obs_dim: int, n_actions: int, mlp=(256, 256)):
         super().__init__()
-        self.mlp = MLP(in_features=obs_dim, out_features=2 * n_actions, num_cells=list(mlp), activation_class=nn.ReLU)
+        self.mlp = MLP(
+            in_features=obs_dim, out_features=2 * n_actions, num_cells=list(mlp), activation_class=nn.ReLU
+        )
         self.gaussian = GaussianHead()
 
     def forward(self, observation):
@@ -67,7 +71,9 @@ class MLPPolicy(nn.Module):
 class MLPQValue(nn.Module):
     def __init__(self, obs_dim: int, n_actions: int, mlp=(256, 256)):
         super().__init__()
-        self.mlp = MLP(in_features=obs_dim + n_actions, out_features=1, num_cells=list(mlp), activation_class=nn.ReLU)
+        self.mlp = MLP(
+            in_features=obs_dim + n_actions, out_features=1, num_cells=list(mlp), activation_class=nn.ReLU
+        )
 
     def forward(self, observation, action):
         return self.mlp(torch.cat([observation, action], -1))

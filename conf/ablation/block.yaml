@@ -1,0 +1,4 @@
+# ablation=block ablation.joints=[foot] ablation.mode=lock|zero_torque
+kind: block
+joints: []     # required: the joints to block
+mode: lock

@@ -1,0 +1,3 @@
+name: walker2d
+max_episode_steps: null   # Walker2d-v5's 1000; the authors' MLP ablations used 200
+gravity_compensation: false

@@ -1,0 +1,1 @@
+"""Command-line apps: lrprl-train (Hydra), lrprl-inspect."""

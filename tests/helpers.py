@@ -1,0 +1,32 @@
+"""Shared helpers: compose the real Hydra config the way lrprl-train does."""
+
+import os
+import subprocess
+import sys
+
+from hydra import compose, initialize_config_dir
+
+from lrprl.apps.train import CONF_DIR
+
+TINY = [
+    "budget=smoke",
+    "net.gn_hidden=[16,8]",
+    "net.mlp_hidden=[32,32]",
+    "sac.batch_size=32",
+    "sac.buffer_size=5000",
+    "progress=false",
+    "device=cpu",
+    "torch_threads=1",
+]
+
+
+def config(*overrides):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("train", overrides=[*TINY, *overrides])
+
+
+def train_cli(run_dir, *overrides, **kwargs):
+    """Run the real ``lrprl-train`` console script in ``run_dir``."""
+    exe = os.path.join(os.path.dirname(sys.executable), "lrprl-train")
+    cmd = [exe, *TINY, *overrides, f"hydra.run.dir={run_dir}"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kwargs)

@@ -1,0 +1,147 @@
+"""Real SAC training runs: files, resume after SIGKILL, determinism, divergence, bad overrides."""
+
+import json
+import signal
+import time
+
+import pytest
+import torch
+from helpers import config, train_cli
+
+from lrprl import checkpoint
+from lrprl.logging import read_log
+from lrprl.sac import train
+
+
+@pytest.mark.parametrize("env", ["walker2d", "fetch_reach"])
+def test_a_short_gn_run_writes_all_files(tmp_path, env):
+    result = train(config(f"env={env}", "net=gn"), tmp_path)
+    assert result["status"] == "done" and result["frames"] == 400
+    assert [e["frame"] for e in result["eval_curve"]] == [200, 400]
+    on_disk = json.loads((tmp_path / "result.json").read_text())
+    assert on_disk["final_performance"] == pytest.approx(sum(e["return"] for e in result["eval_curve"]) / 2)
+    assert on_disk["config"]["env"]["name"] == env and len(on_disk["config_hash"]) == 16
+    log = read_log(tmp_path / "run.mcap")
+    assert log.complete and log.config["net"]["kind"] == "gn"
+    for topic in ("/train", "/episode", "/eval", "/perf"):
+        assert log.topic(topic), topic
+    train_msg = log.topic("/train")[-1]
+    assert {"loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"} <= set(train_msg)
+    if env == "fetch_reach":
+        assert "success" in log.topic("/eval")[0]
+    assert checkpoint.latest(tmp_path / "checkpoints").name == f"{400:012d}"
+
+
+def test_same_seed_same_result_and_a_done_run_is_not_retrained(tmp_path):
+    cfg = config("env=fetch_reach", "net=mlp", "seed=3")
+    a = train(cfg, tmp_path / "a")
+    b = train(cfg, tmp_path / "b")
+    assert a == b
+    other = train(config("env=fetch_reach", "net=mlp", "seed=4"), tmp_path / "c")
+    assert other["eval_curve"] != a["eval_curve"]
+    mtime = (tmp_path / "a" / "run.mcap").stat().st_mtime_ns
+    assert train(cfg, tmp_path / "a") == a
+    assert (tmp_path / "a" / "run.mcap").stat().st_mtime_ns == mtime
+
+
+def test_sigkill_then_relaunch_finishes_with_a_continuous_log(tmp_path):
+    overrides = [
+        "env=fetch_reach",
+        "net=mlp",
+        "budget.total_frames=2000",
+        "budget.checkpoint_every=300",
+        "budget.eval_every=200",
+    ]
+    proc = train_cli(tmp_path, *overrides)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        ckpt = checkpoint.latest(tmp_path / "checkpoints")
+        if ckpt is not None and int(ckpt.name) >= 600:
+            break
+        time.sleep(0.1)
+    time.sleep(0.7)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (tmp_path / "result.json").exists()
+    killed_at = int(checkpoint.latest(tmp_path / "checkpoints").name)
+    assert killed_at < 2000
+    truncated = read_log(tmp_path / "run.mcap")
+    assert not truncated.complete and truncated.topic("/eval")  # recoverable up to the kill
+
+    proc = train_cli(tmp_path, *overrides)
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "done" and result["frames"] == 2000
+    log = read_log(tmp_path / "run.mcap")
+    assert log.complete, log.error
+    eval_frames = [m["frame"] for m in log.topic("/eval")]
+    assert eval_frames == list(range(200, 2001, 200))  # each evaluation exactly once
+    assert [e["frame"] for e in result["eval_curve"]] == eval_frames
+    episode_frames = [m["frame"] for m in log.topic("/episode")]
+    assert episode_frames == sorted(episode_frames)
+    (resume,) = log.topic("/resume")
+    assert resume["frame"] == killed_at
+    assert (tmp_path / ".hydra" / "config.yaml").exists()
+
+
+def test_a_non_finite_loss_marks_the_run_diverged_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    from torchrl.objectives import SACLoss
+
+    forward, calls = SACLoss.forward, [0]
+
+    def poisoned(self, td):
+        out = forward(self, td)
+        calls[0] += 1
+        if calls[0] > 250:  # after the first checkpoint (frame 200 + 50 updates)
+            out["loss_qvalue"] = out["loss_qvalue"] * float("nan")
+        return out
+
+    monkeypatch.setattr(SACLoss, "forward", poisoned)
+    result = train(
+        config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=300", "budget.total_frames=1000"),
+        tmp_path,
+    )
+    assert result["status"] == "diverged" and "non-finite" in result["error"]
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "diverged"
+    ckpt = checkpoint.latest(tmp_path / "checkpoints")
+    state = torch.load(ckpt / "state.pt", weights_only=True)
+    assert int(ckpt.name) == 300 and all(torch.isfinite(v).all() for v in state["loss"].values())
+    assert read_log(tmp_path / "run.mcap").complete
+
+
+def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_error(tmp_path):
+    cfg = config("env=fetch_reach", "net=mlp", "budget.total_frames=600")
+    done = train(cfg, tmp_path)
+    (tmp_path / "result.json").unlink()
+    newest, older = sorted((tmp_path / "checkpoints").glob("0*"), reverse=True)[:2]
+    (newest / "state.pt").write_bytes(b"not a checkpoint")
+    resumed = train(cfg, tmp_path)  # from the older checkpoint, to the same end
+    assert resumed["status"] == "done" and resumed["frames"] == 600
+    assert [e["frame"] for e in resumed["eval_curve"]] == [e["frame"] for e in done["eval_curve"]]
+    (resume,) = read_log(tmp_path / "run.mcap").topic("/resume")[-1:]
+    assert resume["frame"] == int(older.name)
+    (tmp_path / "result.json").unlink()
+    for folder in (tmp_path / "checkpoints").glob("0*"):
+        (folder / "state.pt").write_bytes(b"garbage")
+    with pytest.raises(checkpoint.CheckpointError, match="unreadable"):
+        train(cfg, tmp_path)
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "failed"
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("net.kind=transformer", "transformer"),
+        ("ablation=occlude", "needs ablation.entities"),
+        ("ablation=occlude ablation.entities=[tail]", "valid: shoulder_pan"),
+        ("ablation=block ablation.joints=[goal]", "valid: shoulder_pan"),
+        ("env.name=hopper", "valid envs"),
+        ("budget.total_frames=lots", "total_frames"),
+    ],
+)
+def test_bad_overrides_fail_before_training(tmp_path, override, message):
+    proc = train_cli(tmp_path, *override.split())
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode != 0 and message in out, out
+    assert not (tmp_path / "run.mcap").exists()
