@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test run lint bench clean
+.PHONY: install test run lint bench bench-sb3 clean
 
 install: $(STAMP)
 
@@ -26,7 +26,17 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/train_throughput.py
 
+# The same benchmark plus Stable-Baselines3's SAC, from a side environment (.venv-sb3) that sees
+# .venv's packages and adds only SB3 (and pandas) on top.
+SB3 := .venv-sb3
+bench-sb3: $(STAMP)
+	test -x $(SB3)/bin/python || $(SYSPY) -m venv $(SB3)
+	printf '%s\n%s\n' "$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" "$(CURDIR)" \
+	  > "$$($(SB3)/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/lrprl-main.pth"
+	$(SB3)/bin/python -m pip install -q -c constraints.txt stable-baselines3 pandas
+	$(SB3)/bin/python bench/train_throughput.py --sb3
+
 clean:
-	rm -rf $(VENV) outputs runs .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) $(SB3) outputs runs .pytest_cache .ruff_cache *.egg-info
 	find multirun -mindepth 1 ! -name README.md -exec rm -rf {} +
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

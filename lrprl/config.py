@@ -66,7 +66,7 @@ class BudgetConfig:
     total_frames: int = 20_000
     init_random_frames: int = 2_000
     frames_per_batch: int = 50
-    eval_every: int = 2_000
+    eval_every: int = 2_000  # 0: no evaluation
     eval_episodes: int = 10
     checkpoint_every: int = 5_000
     final_k: int = 3  # final performance = mean eval return over the last K evaluations

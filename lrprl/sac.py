@@ -272,7 +272,9 @@ def train(cfg, run_dir) -> dict:
                         },
                         frames,
                     )
-                if _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]:
+                if budget["eval_every"] > 0 and (
+                    _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]
+                ):
                     ev = {"frame": frames, **evaluate(eval_env, actor, budget["eval_episodes"])}
                     progress["evals"].append(ev)
                     logger.log_metrics({f"eval/{k}": v for k, v in ev.items() if k != "frame"}, frames)
