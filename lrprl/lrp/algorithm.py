@@ -1,0 +1,79 @@
+"""Algorithm 1 of the paper and the importance scores of §3 / Figure 1.
+
+Algorithm 1: run N episodes of the deterministic policy ``a_t = μ(s_t)``; at every step explain
+each action element, ``R^(i)_c += LRP(μ(s_t) ⊙ e_i)``; return ``R^(i)_c / (T × N)`` — here the
+mean over every visited state (episodes may end early). Across seeds the per-seed matrices are
+averaged. All visited states are explained in one batched LRP pass.
+
+Sign convention (a real choice, see DESIGN.md): ``signed`` (default, as the authors) averages the
+signed relevance and takes magnitudes only when normalising; ``abs`` averages ``|R|`` per step,
+so opposite-signed contributions cannot cancel.
+
+Scores of a relevance matrix ``R[i, c]`` (action i, entity c):
+
+* heatmap (Figure 1):   ``H[i, c] = |R[i, c]| / max_c' |R[i, c']|``         (per action)
+* entity importance:    ``I_c = |mean_i R[i, c]|``, divided by ``max_c I_c``
+* joint importance:     ``J_i = |mean_c R[i, c]|``, divided by ``max_i J_i``
+"""
+
+from __future__ import annotations
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from lrprl.lrp.engine import LRP
+
+SIGNS = ("signed", "abs")
+
+
+@torch.no_grad()
+def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
+    """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``."""
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        runs = [env.rollout(max_steps=max_steps, policy=actor, break_when_any_done=True) for _ in range(episodes)]
+    return torch.cat(runs, 0)
+
+
+def relevance_per_step(lrp: LRP, states) -> torch.Tensor:
+    """``R_t[i, c]`` for every state: ``[T, h, C]`` (lines 4–11 of Algorithm 1, batched)."""
+    return lrp(states).entities
+
+
+def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
+    """Line 13: the mean over steps of ``R`` (``sign="abs"``: of ``|R|``)."""
+    if sign not in SIGNS:
+        raise ValueError(f"unknown sign convention {sign!r}; valid: {', '.join(SIGNS)}")
+    return (per_step.abs() if sign == "abs" else per_step).mean(0)
+
+
+def algorithm1(actor, env, graph, episodes: int, rule=None, sign: str = "signed") -> torch.Tensor:
+    """Algorithm 1 for one trained policy: the ``[h, C]`` relevance matrix."""
+    return average(relevance_per_step(LRP(actor, graph, rule), rollout_states(env, actor, episodes)), sign)
+
+
+def _normalise(v: torch.Tensor) -> torch.Tensor:
+    m = v.max()
+    return v / m if m > 0 else v
+
+
+def heatmap(r: torch.Tensor) -> torch.Tensor:
+    """Figure 1: ``|R|`` normalised per action (row) by its maximum."""
+    a = r.abs()
+    return a / a.amax(-1, keepdim=True).clamp_min(torch.finfo(a.dtype).tiny)
+
+
+def entity_importance(r: torch.Tensor) -> torch.Tensor:
+    return _normalise(r.mean(0).abs())
+
+
+def joint_importance(r: torch.Tensor) -> torch.Tensor:
+    return _normalise(r.mean(1).abs())
+
+
+def scores(r: torch.Tensor) -> dict[str, list]:
+    """The normalised views of a relevance matrix, as lists (JSON-ready)."""
+    return {
+        "heatmap": heatmap(r).tolist(),
+        "entity_importance": entity_importance(r).tolist(),
+        "joint_importance": joint_importance(r).tolist(),
+    }

@@ -1,0 +1,195 @@
+"""The LRP engine: relevance of every action element to every input feature, batched.
+
+``explain(actor, td, rule)`` runs the policy once on a batch of states (hooks record each
+layer's input), seeds the relevance at the mean head before the tanh, ``r^(i) = μ ⊙ e_i``
+(paper eq. 6) for all h actions at once, and propagates it layer by layer with the rules of
+:mod:`lrprl.lrp.rules` (paper eq. 7):
+
+GN policy (reverse of :class:`~lrprl.nets.gn.GraphNetwork`)::
+
+    loc head (φu)  ─► [u', ρv→u(V''), ρe→u(E'')]      cat splits
+    ρv→u, ρe→u     ─► V'', E''                          proportional (mean aggregation)
+    block 2 φv     ─► [V', ρin(E''), ρout(E'')]         then ρin, ρout ─► E''
+    block 2 φe     ─► E'
+    block 1 φu     ─► [u, ρv→u(V'), ρe→u(E')]  ─► V', E'
+    block 1 φv     ─► [V, ρin(E'), ρout(E')]   ─► E'
+    block 1 φe     ─► E    (the input edge features; ReLUs pass relevance unchanged)
+
+MLP policy: the Linear layers in reverse, relevance seeded on the ``loc`` half of the output.
+
+Input relevance is then summed per entity: an edge's features (and its padding, which gets
+none since ``x = 0``) belong to that link's entity, the globals to the goal; for the MLP each
+observation dim belongs to its entity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from lrprl.envs.entities import GOAL, EntityGraph
+from lrprl.lrp.hooks import Recorder
+from lrprl.lrp.rules import Epsilon, aggregation
+from lrprl.nets.builders import GNPolicy, MLPPolicy
+from lrprl.nets.gn import GNBlock
+
+
+@dataclass
+class Explanation:
+    """Relevances for a batch ``*B`` of states and h actions (leading axis = explained action).
+
+    ``inputs``: the relevance of each network input (``edges``/``nodes``/``globals`` or
+    ``observation``), ``[h, *B, ...]``; ``entities`` ``[*B, h, C]`` summed per entity (columns in
+    ``entity_names`` order); ``output`` ``[*B, h]`` the explained values μ_i; ``absorbed``
+    ``[*B, h]`` the relevance the biases (and ε) took.
+    """
+
+    inputs: dict[str, torch.Tensor]
+    entities: torch.Tensor
+    entity_names: tuple[str, ...]
+    output: torch.Tensor
+    absorbed: torch.Tensor
+
+
+def policy_module(actor) -> nn.Module:
+    """The GNPolicy/MLPPolicy inside a TorchRL ProbabilisticActor (or the module itself)."""
+    for m in actor.modules():
+        if isinstance(m, GNPolicy | MLPPolicy):
+            return m
+    raise TypeError(f"no GN or MLP policy inside {type(actor).__name__}")
+
+
+def seed_relevance(loc: torch.Tensor) -> torch.Tensor:
+    """``R[i, ..., j] = δ_ij μ_j``: one explained action per slice of the leading axis."""
+    h = loc.shape[-1]
+    return torch.diag_embed(loc).movedim(-2, 0) if h else loc.unsqueeze(0)
+
+
+class LRP:
+    """Explain a TorchRL actor (or bare GN/MLP policy) with one rule for every Linear layer.
+
+    Usage::
+
+        lrp = LRP(actor, graph, Epsilon())
+        ex = lrp(td)                # td holds the actor's input keys for a batch of states
+        ex.entities                 # [*B, h, C]
+    """
+
+    def __init__(self, actor, graph: EntityGraph, rule=None):
+        self.actor, self.graph, self.rule = actor, graph, rule or Epsilon()
+        self.policy = policy_module(actor)
+        self.epsilon = getattr(self.rule, "epsilon", 1e-9)
+
+    @torch.no_grad()
+    def __call__(self, td: TensorDictBase, dtype: torch.dtype | None = None) -> Explanation:
+        policy = self.policy
+        if isinstance(policy, GNPolicy):
+            keys = {"edges": ("graph", "edges"), "nodes": ("graph", "nodes"), "globals": ("graph", "globals")}
+        else:
+            keys = {"observation": "observation"}
+        inputs = [td.get(k) for k in keys.values()]
+        if dtype is not None:
+            policy = _cast(policy, dtype)
+            inputs = [x.to(dtype) for x in inputs]
+        with Recorder(policy) as rec:
+            loc, _ = policy(*inputs)
+        relevance = seed_relevance(loc)
+        absorbed = torch.zeros(relevance.shape[:-1], dtype=loc.dtype)
+        if isinstance(policy, GNPolicy):
+            r_inputs, absorbed = self._gn(policy, rec, relevance, absorbed)
+        else:
+            r_inputs, absorbed = self._mlp(policy, rec, relevance, absorbed)
+        r_inputs = dict(zip(keys, r_inputs))
+        return Explanation(
+            inputs=r_inputs,
+            entities=self.per_entity(r_inputs).movedim(0, -2),
+            entity_names=self.graph.entities,
+            output=loc,
+            absorbed=absorbed.movedim(0, -1),
+        )
+
+    # -- propagation through the architectures -------------------------------------------------
+
+    def _linear(self, layer: nn.Linear, x, relevance, absorbed):
+        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance)
+        return r, _accumulate(absorbed, a)
+
+    def _aggregate(self, agg, x, relevance, absorbed):
+        r, a = aggregation(agg.weight, x, relevance, self.epsilon)
+        return r, _accumulate(absorbed, a)
+
+    def _gn(self, policy: GNPolicy, rec: Recorder, r_loc, absorbed):
+        gn = policy.gn
+        b1, b2 = gn.block1, gn.block2
+        head_in = rec["gn.heads.loc"]
+        r, absorbed = self._linear(gn.heads["loc"], head_in, r_loc, absorbed)
+        # block 2 has no φu: the heads read [u', ρv→u(V''), ρe→u(E'')]
+        r_u1, r_vbar, r_ebar = _split(r, [b2.global_in, b2.phi_v.out_features, b2.phi_e.out_features])
+        r_e, r_v, absorbed = self._block_tail("gn.block2", b2, rec, r_vbar, r_ebar, None, absorbed)
+        # block 1, with φu: u' = relu(φu([u, ρv→u(V'), ρe→u(E')]))
+        r_cat, absorbed = self._linear(b1.phi_u, rec["gn.block1.phi_u"], r_u1, absorbed)
+        r_u0, r_vbar, r_ebar = _split(r_cat, [b1.global_in, b1.phi_v.out_features, b1.phi_e.out_features])
+        # what block 2 handed back to block 1's outputs (V', E') joins block 1's own global paths
+        r_e0, r_v0, absorbed = self._block_tail("gn.block1", b1, rec, r_vbar, r_ebar, (r_e, r_v), absorbed)
+        return [r_e0, r_v0, r_u0], absorbed
+
+    def _block_tail(self, name, block: GNBlock, rec, r_vbar, r_ebar, r_out, absorbed):
+        """From the relevance of ``ρv→u(V')``, ``ρe→u(E')`` (and of ``E'``, ``V'`` from the block
+        above, ``r_out``) back to this block's input edges and nodes."""
+        p = name + "."
+        r_v, absorbed = self._aggregate(block.rho_v_u, rec[p + "rho_v_u"], r_vbar.unsqueeze(-2), absorbed)
+        r_e, absorbed = self._aggregate(block.rho_e_u, rec[p + "rho_e_u"], r_ebar.unsqueeze(-2), absorbed)
+        if r_out is not None:
+            r_e, r_v = r_e + r_out[0], r_v + r_out[1]
+        # V' = relu(φv([V, ρin(E'), ρout(E')]))
+        node_in = block.phi_v.in_features - 2 * block.phi_e.out_features
+        r_cat, absorbed = self._linear(block.phi_v, rec[p + "phi_v"], r_v, absorbed)
+        r_nodes, r_in, r_outgoing = _split(r_cat, [node_in, block.phi_e.out_features, block.phi_e.out_features])
+        r_in, absorbed = self._aggregate(block.rho_in, rec[p + "rho_in"], r_in, absorbed)
+        r_outgoing, absorbed = self._aggregate(block.rho_out, rec[p + "rho_out"], r_outgoing, absorbed)
+        r_e = r_e + r_in + r_outgoing
+        # E' = relu(φe(E))
+        r_edges, absorbed = self._linear(block.phi_e, rec[p + "phi_e"], r_e, absorbed)
+        return r_edges, r_nodes, absorbed
+
+    def _mlp(self, policy: MLPPolicy, rec: Recorder, r_loc, absorbed):
+        layers = [(n, m) for n, m in policy.named_modules() if isinstance(m, nn.Linear)]
+        r = torch.cat([r_loc, torch.zeros_like(r_loc)], -1)  # the log-std half is not explained
+        for name, layer in reversed(layers):
+            r, absorbed = self._linear(layer, rec[name], r, absorbed)
+        return [r], absorbed
+
+    # -- inputs to entities ----------------------------------------------------------------------
+
+    def per_entity(self, r_inputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[h, *B, C]``: each input's relevance summed over the entity it belongs to."""
+        g = self.graph
+        if "observation" in r_inputs:
+            r = r_inputs["observation"]
+            return torch.stack([r[..., list(g.obs_indices[e])].sum(-1) for e in g.entities], -1)
+        per_edge = r_inputs["edges"].sum(-1)  # [h, *B, E]
+        columns = []
+        for e in g.entities:
+            if e == GOAL:
+                columns.append(r_inputs["globals"].sum(-1))
+            else:
+                columns.append(per_edge[..., g.edge_entities.index(e)])
+        return torch.stack(columns, -1)
+
+
+def _accumulate(absorbed, a):
+    """Add a layer's absorbed relevance, summed over its entity axis if it has one."""
+    return absorbed + a.reshape(*absorbed.shape, -1).sum(-1)
+
+
+def _split(r, sizes):
+    return torch.split(r, sizes, dim=-1)
+
+
+def _cast(module: nn.Module, dtype):
+    import copy
+
+    return copy.deepcopy(module).to(dtype)

@@ -1,0 +1,128 @@
+"""LRP rules (Bach et al. 2015; Montavon et al. 2019) for the layers of our policies.
+
+Every rule maps the relevance of a layer's outputs to its inputs. Relevance tensors carry a
+leading *action* axis: ``R`` has shape ``[h, *B, out]`` for an input ``x`` of shape ``[*B, in]``,
+so all h explained action elements travel through one pass.
+
+Linear ``z_j = Σ_i x_i w_ij + b_j``, with ``z_ij = x_i w_ij``:
+
+* ε-rule:  ``R_i = Σ_j z_ij / (z_j + ε·sign(z_j)) · R_j``  (ε → 0 is LRP-0, the authors' choice)
+* αβ-rule: ``R_i = Σ_j (α z_ij⁺ / z_j⁺ − β z_ij⁻ / z_j⁻) · R_j``, α − β = 1, ``z_j^± = Σ_i z_ij^± + b_j^±``
+* z⁺-rule: αβ with α = 1, β = 0.
+
+Bias shares: the bias ``b_j`` is an input of neuron j and takes the share ``b_j · s_j`` of its
+relevance (``s_j = R_j / z_j``, ε included). ``bias="absorb"`` (default, as zennit and captum)
+drops that share, so ``Σ_i R_i = Σ_j R_j − absorbed``; ``bias="spread"`` hands it in equal parts
+to the nonzero inputs, so relevance is conserved (up to ε). Every rule returns ``(R_in, absorbed)`` with
+``absorbed`` of shape ``[h, *B]``.
+
+Mean aggregation ``y_i = Σ_k A_ik x_k`` (no bias, ``A ≥ 0`` fixed): proportional to each source's
+contribution, ``R_k = Σ_i A_ik x_k / (y_i + ε·sign(y_i)) · R_i`` — the ε-rule of a fixed linear map,
+applied per feature along the entity axis, for every rule (the authors divide by the sum).
+
+ReLU passes relevance unchanged; ``cat`` splits it; the index that built the graph scatters it back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+BIAS_MODES = ("absorb", "spread")
+
+
+def _stabilise(z: torch.Tensor, eps: float) -> torch.Tensor:
+    return z + eps * torch.where(z >= 0, 1.0, -1.0).to(z.dtype)
+
+
+def _divide(r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+    """``r / d`` with ``0`` where ``d = 0`` (a dead neuron or an empty aggregate passes nothing)."""
+    return torch.where(d == 0, torch.zeros((), dtype=r.dtype), r / torch.where(d == 0, torch.ones_like(d), d))
+
+
+def _spread(x: torch.Tensor, r_in: torch.Tensor, share: torch.Tensor, bias: str):
+    """Apply the bias policy; ``share`` ``[h, *B, ...]`` is the bias relevance of each output row.
+
+    ``spread`` splits it equally among the row's nonzero inputs (a zero input — padding, an
+    empty aggregate — gets none); a row with no nonzero input keeps it absorbed.
+    """
+    if bias != "spread":
+        return r_in, share
+    live = (x != 0).to(x.dtype)
+    count = live.sum(-1)
+    r_in = r_in + (share / count.clamp(min=1)).unsqueeze(-1) * live
+    return r_in, torch.where(count > 0, torch.zeros_like(share), share)
+
+
+@dataclass(frozen=True)
+class Epsilon:
+    """The ε-rule. ``epsilon=1e-9`` is numerically LRP-0 (the authors used ≈1e-16)."""
+
+    epsilon: float = 1e-9
+    bias: str = "absorb"
+
+    def linear(self, x, weight, bias, relevance):
+        z = torch.nn.functional.linear(x, weight, bias)
+        s = _divide(relevance, _stabilise(z, self.epsilon))
+        r_in = x * (s @ weight)
+        absorbed = (relevance - s * (z - (0 if bias is None else bias))).sum(-1)  # Σ_j s_j (b_j + ε sign z_j)
+        return _spread(x, r_in, absorbed, self.bias)
+
+
+@dataclass(frozen=True)
+class AlphaBeta:
+    """The αβ-rule (α − β = 1); ``AlphaBeta(1, 0)`` is the z⁺-rule."""
+
+    alpha: float = 2.0
+    beta: float = 1.0
+    bias: str = "absorb"
+    epsilon: float = 1e-9  # only guards empty denominators
+
+    def __post_init__(self):
+        if abs(self.alpha - self.beta - 1.0) > 1e-9:
+            raise ValueError(f"αβ-rule needs alpha - beta = 1 (got alpha={self.alpha}, beta={self.beta})")
+
+    def linear(self, x, weight, bias, relevance):
+        xp, xn = x.clamp(min=0), x.clamp(max=0)
+        wp, wn = weight.clamp(min=0), weight.clamp(max=0)
+        b = torch.zeros(weight.shape[0], dtype=x.dtype) if bias is None else bias
+        F = torch.nn.functional.linear
+        zp = F(xp, wp) + F(xn, wn)  # Σ_i z_ij⁺
+        zn = F(xp, wn) + F(xn, wp)  # Σ_i z_ij⁻
+        sp = _divide(relevance, zp + b.clamp(min=0) + self.epsilon)
+        sn = _divide(relevance, zn + b.clamp(max=0) - self.epsilon)
+        r_in = self.alpha * (xp * (sp @ wp) + xn * (sp @ wn)) - self.beta * (xp * (sn @ wn) + xn * (sn @ wp))
+        absorbed = (self.alpha * sp * b.clamp(min=0) - self.beta * sn * b.clamp(max=0)).sum(-1)
+        return _spread(x, r_in, absorbed, self.bias)
+
+
+def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as in the literature)
+    """The z⁺-rule: only positive contributions, ``R_i = Σ_j z_ij⁺ / z_j⁺ · R_j``."""
+    return AlphaBeta(1.0, 0.0, bias=bias)
+
+
+def aggregation(weight: torch.Tensor, x: torch.Tensor, relevance: torch.Tensor, epsilon: float = 1e-9):
+    """Mean aggregation ``y = A x`` over the entity axis: ``x [*B, K, F]``, ``R [h, *B, I, F]``.
+
+    Returns ``(R_x [h, *B, K, F], absorbed [h, *B])``; only the ε stabiliser is absorbed.
+    """
+    a = weight.to(x.dtype)
+    y = torch.matmul(a, x)
+    s = _divide(relevance, _stabilise(y, epsilon))
+    r_in = x * torch.matmul(a.transpose(0, 1), s)
+    absorbed = (relevance - s * y).sum((-1, -2))
+    return r_in, absorbed
+
+
+def make_rule(name: str, epsilon: float = 1e-9, alpha: float = 2.0, beta: float = 1.0, bias: str = "absorb"):
+    """A rule by name: ``epsilon`` | ``alphabeta`` | ``zplus``."""
+    if bias not in BIAS_MODES:
+        raise ValueError(f"unknown bias mode {bias!r}; valid: {', '.join(BIAS_MODES)}")
+    if name == "epsilon":
+        return Epsilon(epsilon, bias)
+    if name == "alphabeta":
+        return AlphaBeta(alpha, beta, bias, epsilon)
+    if name == "zplus":
+        return ZPlus(bias)
+    raise ValueError(f"unknown LRP rule {name!r}; valid: epsilon, alphabeta, zplus")

@@ -1,0 +1,171 @@
+"""The LRP engine: conservation, exactness, agreement with independent implementations, hooks."""
+
+import pytest
+import torch
+from torch import nn
+
+from lrprl.envs import entity_graph, make_env
+from lrprl.lrp import LRP, AlphaBeta, Epsilon, ZPlus, algorithm1, entity_importance, heatmap, joint_importance
+from lrprl.lrp.algorithm import average, rollout_states
+from lrprl.nets import build_actor_critic
+from lrprl.nets.builders import GNPolicy, MLPPolicy
+
+ROBOTS = ["walker2d", "fetch_reach"]
+
+
+def states(robot, net, n=16, seed=0):
+    """Real visited states (random actions), with the keys the policy reads."""
+    env = make_env(robot, "graph" if net == "gn" else "flat", seed=seed)
+    td = env.rollout(n, break_when_any_done=False)
+    return td.apply(lambda x: x.double() if x.is_floating_point() else x)
+
+
+def policy(robot, net, bias=True, seed=0):
+    torch.manual_seed(seed)
+    g = entity_graph(robot)
+    h = len(g.action_names)
+    p = GNPolicy(g, h, hidden=(24, 12)) if net == "gn" else MLPPolicy(g.obs_dim, h, mlp=(32, 32))
+    p = p.double()
+    with torch.no_grad():
+        for m in p.modules():
+            if isinstance(m, nn.Linear):
+                m.weight.normal_(0, 0.5)
+                if m.bias is not None:
+                    m.bias.normal_(0, 0.2) if bias else m.bias.zero_()
+    return p
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("net", ["gn", "mlp"])
+def test_conservation_without_and_with_biases(robot, net):
+    td = states(robot, net)
+    for bias in (False, True):
+        p = policy(robot, net, bias)
+        ex = LRP(p, entity_graph(robot), Epsilon(1e-12))(td)
+        total = ex.entities.sum(-1)
+        if not bias:
+            torch.testing.assert_close(total, ex.output, rtol=1e-6, atol=1e-12)
+            assert ex.absorbed.abs().max() < 1e-8
+        else:
+            assert (total - ex.output).abs().max() > 1e-3  # biases do take relevance
+            torch.testing.assert_close(total + ex.absorbed, ex.output, rtol=1e-6, atol=1e-10)
+        spread = LRP(p, entity_graph(robot), Epsilon(1e-12, bias="spread"))(td)
+        torch.testing.assert_close(spread.entities.sum(-1) + spread.absorbed, spread.output, rtol=1e-6, atol=1e-10)
+
+
+def test_a_linear_policy_gives_w_times_x():
+    g = entity_graph("walker2d")
+    p = MLPPolicy(g.obs_dim, 6, mlp=()).double()  # a = W x + b (the mean half of one Linear)
+    td = states("walker2d", "mlp", n=5)
+    ex = LRP(p, g, Epsilon(0.0))(td)
+    w = p.mlp[0].weight[:6]  # [h, obs]
+    x = td["observation"]
+    expected = w.unsqueeze(1) * x.unsqueeze(0)  # R[i, t, j] = W_ij x_tj
+    torch.testing.assert_close(ex.inputs["observation"], expected, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(ex.absorbed, p.mlp[0].bias[:6].expand(5, 6), rtol=1e-12, atol=1e-12)
+
+
+def explicit_linear(rule, x, w, b, r):
+    """The textbook rules with every z_ij materialised: x [B, in], w [out, in], r [h, B, out]."""
+    z_ij = x[:, None, :] * w[None]  # [B, out, in]
+    if isinstance(rule, Epsilon):
+        z = z_ij.sum(-1) + b
+        z = z + rule.epsilon * torch.where(z >= 0, 1.0, -1.0).double()
+        return torch.einsum("boi,hbo->hbi", z_ij / z[..., None], r)
+    zp, zn = z_ij.clamp(min=0), z_ij.clamp(max=0)
+    dp = zp.sum(-1) + b.clamp(min=0) + rule.epsilon
+    dn = zn.sum(-1) + b.clamp(max=0) - rule.epsilon
+    return torch.einsum("boi,hbo->hbi", rule.alpha * zp / dp[..., None] - rule.beta * zn / dn[..., None], r)
+
+
+@pytest.mark.parametrize("rule", [Epsilon(1e-9), Epsilon(0.3), AlphaBeta(2.0, 1.0), AlphaBeta(1.5, 0.5), ZPlus()])
+def test_each_rule_matches_its_explicit_matrix_form(rule):
+    torch.manual_seed(1)
+    x, w, b, r = torch.randn(7, 5).double(), torch.randn(4, 5).double(), torch.randn(4).double(), torch.randn(3, 7, 4).double()
+    got, _ = rule.linear(x, w, b, r)
+    torch.testing.assert_close(got, explicit_linear(rule, x, w, b, r), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("rule", [Epsilon(1e-9), AlphaBeta(2.0, 1.0), ZPlus()])
+def test_engine_matches_an_explicit_layer_by_layer_mlp(rule):
+    p = policy("walker2d", "mlp")
+    td = states("walker2d", "mlp")
+    ex = LRP(p, entity_graph("walker2d"), rule)(td)
+    linears = [m for m in p.mlp if isinstance(m, nn.Linear)]
+    acts = [td["observation"]]
+    for m in linears[:-1]:
+        acts.append(torch.relu(m(acts[-1])))
+    loc = linears[-1](acts[-1])[..., :6]
+    r = torch.cat([torch.diag_embed(loc).movedim(-2, 0), torch.zeros(6, 16, 6).double()], -1)
+    for m, a in zip(reversed(linears), reversed(acts)):
+        r = explicit_linear(rule, a, m.weight, m.bias, r)
+    torch.testing.assert_close(ex.inputs["observation"], r, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("net", ["gn", "mlp"])
+def test_lrp0_equals_gradient_times_input_for_relu_nets(robot, net):
+    """With ε → 0 and absorbed biases, LRP through ReLU layers, linear aggregations and cat is
+    exactly gradient × input (an independent implementation: plain autograd, h backward passes)."""
+    p = policy(robot, net)
+    td = states(robot, net)
+    ex = LRP(p, entity_graph(robot), Epsilon(0.0))(td)
+    keys = [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")] if net == "gn" else ["observation"]
+    inputs = [td[k].clone().requires_grad_(True) for k in keys]
+    loc, _ = p(*inputs)
+    for i in range(loc.shape[-1]):
+        grads = torch.autograd.grad(loc[..., i].sum(), inputs, retain_graph=True, allow_unused=True)
+        for name, x, g in zip(ex.inputs, inputs, grads):
+            expected = x * g if g is not None else torch.zeros_like(x)
+            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_entities_with_different_inputs_get_different_relevance(robot):
+    """A uniform split at an aggregation would give several entities identical relevance."""
+    p = policy(robot, "gn")
+    td = states(robot, "gn", n=4)
+    td["graph", "edges"] = td["graph", "edges"] + torch.rand_like(td["graph", "edges"])  # all distinct
+    ex = LRP(p, entity_graph(robot), Epsilon())(td)
+    per_entity = ex.entities.sum(-2)  # [B, C]
+    for row in per_entity:
+        assert len(set(row.round(decimals=10).tolist())) == len(row)
+
+
+def test_hooks_leave_the_actor_unchanged():
+    env = make_env("fetch_reach", "graph", seed=0)
+    actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
+    td = env.rollout(6)
+
+    def output_and_grads():
+        actor.zero_grad()
+        out = actor.module[0](td.clone())
+        (out["loc"].sum() + out["scale"].sum()).backward()
+        return out["loc"].detach(), [q.grad.clone() for q in actor.parameters()]
+
+    before = output_and_grads()
+    ex = LRP(actor, env.entity_graph)(td)
+    assert ex.entities.shape == (6, 7, 8)
+    after = output_and_grads()
+    torch.testing.assert_close(before[0], after[0], rtol=0, atol=0)
+    for a, b in zip(before[1], after[1]):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert all(not m._forward_hooks for m in actor.modules())
+
+
+def test_algorithm1_scores_and_sign_convention():
+    env = make_env("fetch_reach", "graph", seed=0)
+    actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
+    st = rollout_states(env, actor, episodes=2, max_steps=30)
+    assert st.shape[0] == 60  # 2 episodes of 30 steps
+    r = algorithm1(actor, env, env.entity_graph, episodes=1)
+    assert r.shape == (7, 8)
+    per_step = LRP(actor, env.entity_graph)(st).entities
+    torch.testing.assert_close(average(per_step), per_step.mean(0))
+    assert (average(per_step, "abs") >= average(per_step).abs() - 1e-7).all()
+    h = heatmap(r)
+    torch.testing.assert_close(h.amax(-1), torch.ones(7))
+    assert entity_importance(r).max() == 1 and joint_importance(r).max() == 1
+    torch.testing.assert_close(entity_importance(r), r.mean(0).abs() / r.mean(0).abs().max())
+    with pytest.raises(ValueError, match="signed, abs"):
+        average(per_step, "squared")
