@@ -169,3 +169,14 @@ def test_algorithm1_scores_and_sign_convention():
     torch.testing.assert_close(entity_importance(r), r.mean(0).abs() / r.mean(0).abs().max())
     with pytest.raises(ValueError, match="signed, abs"):
         average(per_step, "squared")
+
+
+def test_chunked_explanations_equal_one_pass():
+    p = policy("fetch_reach", "gn")
+    td = states("fetch_reach", "gn", n=10).reshape(2, 5)
+    whole = LRP(p, entity_graph("fetch_reach"), chunk_size=1000)(td)
+    chunked = LRP(p, entity_graph("fetch_reach"), chunk_size=3)(td)
+    assert whole.entities.shape == (2, 5, 7, 8) and whole.inputs["edges"].shape == (7, 2, 5, 7, 2)
+    torch.testing.assert_close(whole.entities, chunked.entities)
+    torch.testing.assert_close(whole.absorbed, chunked.absorbed)
+    torch.testing.assert_close(whole.inputs["globals"], chunked.inputs["globals"])

@@ -51,7 +51,18 @@ class Explanation:
     entities: torch.Tensor
     entity_names: tuple[str, ...]
     output: torch.Tensor
-    absorbed: torch.Tensor
+    absorbed: torch.Tensor | None
+
+    def _reshape(self, batch) -> Explanation:
+        """From one flat batch axis back to the states' batch shape."""
+        batch = tuple(batch)
+        h = self.output.shape[-1]
+        self.inputs = {k: v.reshape(h, *batch, *v.shape[2:]) for k, v in self.inputs.items()}
+        self.entities = self.entities.reshape(*batch, *self.entities.shape[1:])
+        self.output = self.output.reshape(*batch, h)
+        if self.absorbed is not None:
+            self.absorbed = self.absorbed.reshape(*batch, h)
+        return self
 
 
 def policy_module(actor) -> nn.Module:
@@ -78,13 +89,32 @@ class LRP:
         ex.entities                 # [*B, h, C]
     """
 
-    def __init__(self, actor, graph: EntityGraph, rule=None):
+    def __init__(self, actor, graph: EntityGraph, rule=None, track_absorbed: bool = True, chunk_size: int = 64):
         self.actor, self.graph, self.rule = actor, graph, rule or Epsilon()
         self.policy = policy_module(actor)
         self.epsilon = getattr(self.rule, "epsilon", 1e-9)
+        self.track = track_absorbed  # False: skip the bias bookkeeping (Explanation.absorbed is None)
+        # states per pass: action-wide relevance tensors are h × larger than activations, and
+        # chunks that stay in cache are faster than one huge batch (bench/lrp_throughput.py)
+        self.chunk_size = chunk_size
 
     @torch.no_grad()
     def __call__(self, td: TensorDictBase, dtype: torch.dtype | None = None) -> Explanation:
+        """Explain every state of ``td`` (any batch shape); processed ``chunk_size`` states at a time."""
+        flat = td.reshape(-1)
+        n = flat.shape[0]
+        if n <= self.chunk_size:
+            return self._explain(flat, dtype)._reshape(td.batch_size)
+        parts = [self._explain(flat[i : i + self.chunk_size], dtype) for i in range(0, n, self.chunk_size)]
+        return Explanation(
+            inputs={k: torch.cat([p.inputs[k] for p in parts], 1) for k in parts[0].inputs},
+            entities=torch.cat([p.entities for p in parts], 0),
+            entity_names=parts[0].entity_names,
+            output=torch.cat([p.output for p in parts], 0),
+            absorbed=None if parts[0].absorbed is None else torch.cat([p.absorbed for p in parts], 0),
+        )._reshape(td.batch_size)
+
+    def _explain(self, td: TensorDictBase, dtype) -> Explanation:
         policy = self.policy
         if isinstance(policy, GNPolicy):
             keys = {"edges": ("graph", "edges"), "nodes": ("graph", "nodes"), "globals": ("graph", "globals")}
@@ -97,7 +127,7 @@ class LRP:
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
         relevance = seed_relevance(loc)
-        absorbed = torch.zeros(relevance.shape[:-1], dtype=loc.dtype)
+        absorbed = torch.zeros(relevance.shape[:-1], dtype=loc.dtype) if self.track else None
         if isinstance(policy, GNPolicy):
             r_inputs, absorbed = self._gn(policy, rec, relevance, absorbed)
         else:
@@ -108,58 +138,60 @@ class LRP:
             entities=self.per_entity(r_inputs).movedim(0, -2),
             entity_names=self.graph.entities,
             output=loc,
-            absorbed=absorbed.movedim(0, -1),
+            absorbed=None if absorbed is None else absorbed.movedim(0, -1),
         )
 
     # -- propagation through the architectures -------------------------------------------------
 
-    def _linear(self, layer: nn.Linear, x, relevance, absorbed):
-        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance)
+    def _linear(self, rec: Recorder, name: str, relevance, absorbed):
+        """The rule of the Linear layer ``name`` on its recorded input and output."""
+        layer = self.policy.get_submodule(name)
+        x, z = rec.inputs[name], rec.outputs[name]
+        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance, z=z, track=self.track)
         return r, _accumulate(absorbed, a)
 
-    def _aggregate(self, agg, x, relevance, absorbed):
-        r, a = aggregation(agg.weight, x, relevance, self.epsilon)
+    def _aggregate(self, rec: Recorder, name: str, relevance, absorbed):
+        """The proportional rule of the mean aggregation ``name``."""
+        agg = self.policy.get_submodule(name)
+        r, a = aggregation(agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track)
         return r, _accumulate(absorbed, a)
 
     def _gn(self, policy: GNPolicy, rec: Recorder, r_loc, absorbed):
-        gn = policy.gn
-        b1, b2 = gn.block1, gn.block2
-        head_in = rec["gn.heads.loc"]
-        r, absorbed = self._linear(gn.heads["loc"], head_in, r_loc, absorbed)
+        b1, b2 = policy.gn.block1, policy.gn.block2
+        r, absorbed = self._linear(rec, "gn.heads.loc", r_loc, absorbed)
         # block 2 has no φu: the heads read [u', ρv→u(V''), ρe→u(E'')]
         r_u1, r_vbar, r_ebar = _split(r, [b2.global_in, b2.phi_v.out_features, b2.phi_e.out_features])
-        r_e, r_v, absorbed = self._block_tail("gn.block2", b2, rec, r_vbar, r_ebar, None, absorbed)
+        r_e1, r_v1, absorbed = self._block("gn.block2", b2, rec, r_vbar, r_ebar, None, absorbed)
         # block 1, with φu: u' = relu(φu([u, ρv→u(V'), ρe→u(E')]))
-        r_cat, absorbed = self._linear(b1.phi_u, rec["gn.block1.phi_u"], r_u1, absorbed)
+        r_cat, absorbed = self._linear(rec, "gn.block1.phi_u", r_u1, absorbed)
         r_u0, r_vbar, r_ebar = _split(r_cat, [b1.global_in, b1.phi_v.out_features, b1.phi_e.out_features])
-        # what block 2 handed back to block 1's outputs (V', E') joins block 1's own global paths
-        r_e0, r_v0, absorbed = self._block_tail("gn.block1", b1, rec, r_vbar, r_ebar, (r_e, r_v), absorbed)
+        # what block 2 handed back to block 1's outputs (E', V') joins block 1's own global paths
+        r_e0, r_v0, absorbed = self._block("gn.block1", b1, rec, r_vbar, r_ebar, (r_e1, r_v1), absorbed)
         return [r_e0, r_v0, r_u0], absorbed
 
-    def _block_tail(self, name, block: GNBlock, rec, r_vbar, r_ebar, r_out, absorbed):
+    def _block(self, name, block: GNBlock, rec, r_vbar, r_ebar, r_out, absorbed):
         """From the relevance of ``ρv→u(V')``, ``ρe→u(E')`` (and of ``E'``, ``V'`` from the block
         above, ``r_out``) back to this block's input edges and nodes."""
         p = name + "."
-        r_v, absorbed = self._aggregate(block.rho_v_u, rec[p + "rho_v_u"], r_vbar.unsqueeze(-2), absorbed)
-        r_e, absorbed = self._aggregate(block.rho_e_u, rec[p + "rho_e_u"], r_ebar.unsqueeze(-2), absorbed)
+        r_v, absorbed = self._aggregate(rec, p + "rho_v_u", r_vbar.unsqueeze(-2), absorbed)
+        r_e, absorbed = self._aggregate(rec, p + "rho_e_u", r_ebar.unsqueeze(-2), absorbed)
         if r_out is not None:
-            r_e, r_v = r_e + r_out[0], r_v + r_out[1]
+            r_e, r_v = r_e.add_(r_out[0]), r_v.add_(r_out[1])
         # V' = relu(φv([V, ρin(E'), ρout(E')]))
-        node_in = block.phi_v.in_features - 2 * block.phi_e.out_features
-        r_cat, absorbed = self._linear(block.phi_v, rec[p + "phi_v"], r_v, absorbed)
-        r_nodes, r_in, r_outgoing = _split(r_cat, [node_in, block.phi_e.out_features, block.phi_e.out_features])
-        r_in, absorbed = self._aggregate(block.rho_in, rec[p + "rho_in"], r_in, absorbed)
-        r_outgoing, absorbed = self._aggregate(block.rho_out, rec[p + "rho_out"], r_outgoing, absorbed)
-        r_e = r_e + r_in + r_outgoing
+        hidden = block.phi_e.out_features
+        r_cat, absorbed = self._linear(rec, p + "phi_v", r_v, absorbed)
+        r_nodes, r_in, r_outgoing = _split(r_cat, [block.phi_v.in_features - 2 * hidden, hidden, hidden])
+        r_in, absorbed = self._aggregate(rec, p + "rho_in", r_in, absorbed)
+        r_outgoing, absorbed = self._aggregate(rec, p + "rho_out", r_outgoing, absorbed)
         # E' = relu(φe(E))
-        r_edges, absorbed = self._linear(block.phi_e, rec[p + "phi_e"], r_e, absorbed)
+        r_edges, absorbed = self._linear(rec, p + "phi_e", r_e.add_(r_in).add_(r_outgoing), absorbed)
         return r_edges, r_nodes, absorbed
 
     def _mlp(self, policy: MLPPolicy, rec: Recorder, r_loc, absorbed):
-        layers = [(n, m) for n, m in policy.named_modules() if isinstance(m, nn.Linear)]
+        names = [n for n, m in policy.named_modules() if isinstance(m, nn.Linear)]
         r = torch.cat([r_loc, torch.zeros_like(r_loc)], -1)  # the log-std half is not explained
-        for name, layer in reversed(layers):
-            r, absorbed = self._linear(layer, rec[name], r, absorbed)
+        for name in reversed(names):
+            r, absorbed = self._linear(rec, name, r, absorbed)
         return [r], absorbed
 
     # -- inputs to entities ----------------------------------------------------------------------
@@ -182,6 +214,8 @@ class LRP:
 
 def _accumulate(absorbed, a):
     """Add a layer's absorbed relevance, summed over its entity axis if it has one."""
+    if absorbed is None or a is None:
+        return absorbed
     return absorbed + a.reshape(*absorbed.shape, -1).sum(-1)
 
 

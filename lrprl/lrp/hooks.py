@@ -2,7 +2,8 @@
 
 ``Recorder(module)`` is a context manager; on entry it registers a forward hook on each
 submodule that LRP needs (``nn.Linear`` and :class:`~lrprl.nets.gn.MeanAggregation`), on exit
-it removes them, leaving the module exactly as it was. Each hook stores the layer's input — a
+it removes them, leaving the module exactly as it was. Each hook stores the layer's input and
+output (the pre-activation ``z``, since ReLUs are modules of their own) — a
 module called twice would overwrite it, so a second call is an error (DESIGN.md pitfall).
 """
 
@@ -20,6 +21,7 @@ class Recorder:
     def __init__(self, module: nn.Module):
         self.module = module
         self.inputs: dict[str, torch.Tensor] = {}
+        self.outputs: dict[str, torch.Tensor] = {}
         self._handles = []
 
     def __enter__(self) -> Recorder:
@@ -33,6 +35,7 @@ class Recorder:
             if name in self.inputs:
                 raise RuntimeError(f"{name} was called twice in one forward pass; LRP needs one call per module")
             self.inputs[name] = args[0].detach()
+            self.outputs[name] = output.detach()
 
         return store
 

@@ -33,11 +33,15 @@ BIAS_MODES = ("absorb", "spread")
 
 
 def _stabilise(z: torch.Tensor, eps: float) -> torch.Tensor:
-    return z + eps * torch.where(z >= 0, 1.0, -1.0).to(z.dtype)
+    """``z + ε·sign(z)`` with ``sign(0) = +1``."""
+    return torch.where(z >= 0, z + eps, z - eps) if eps else z
 
 
-def _divide(r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-    """``r / d`` with ``0`` where ``d = 0`` (a dead neuron or an empty aggregate passes nothing)."""
+def _divide(r: torch.Tensor, d: torch.Tensor, eps: float) -> torch.Tensor:
+    """``r / d``; for ``ε = 0`` with ``0`` where ``d = 0`` (a dead neuron or an empty aggregate
+    passes nothing). For ``ε > 0`` the stabilised ``d`` is never 0."""
+    if eps > 0:
+        return r * d.reciprocal()  # the reciprocal is computed once, not per action
     return torch.where(d == 0, torch.zeros((), dtype=r.dtype), r / torch.where(d == 0, torch.ones_like(d), d))
 
 
@@ -62,12 +66,19 @@ class Epsilon:
     epsilon: float = 1e-9
     bias: str = "absorb"
 
-    def linear(self, x, weight, bias, relevance):
-        z = torch.nn.functional.linear(x, weight, bias)
-        s = _divide(relevance, _stabilise(z, self.epsilon))
-        r_in = x * (s @ weight)
-        absorbed = (relevance - s * (z - (0 if bias is None else bias))).sum(-1)  # Σ_j s_j (b_j + ε sign z_j)
-        return _spread(x, r_in, absorbed, self.bias)
+    def linear(self, x, weight, bias, relevance, z=None, track: bool = True):
+        """``(R_in, absorbed)``; ``z`` (the layer's output) is recomputed if not given; with
+        ``track=False`` and absorbed biases the bias shares are not computed (returns None)."""
+        z = torch.nn.functional.linear(x, weight, bias) if z is None else z
+        d = _stabilise(z, self.epsilon)
+        s = _divide(relevance, d, self.epsilon)
+        r_in = (s @ weight).mul_(x)
+        if not track and self.bias == "absorb":
+            return r_in, None
+        share = s * (d - z)  # ε sign(z_j) s_j
+        if bias is not None:
+            share = share + s * bias
+        return _spread(x, r_in, share.sum(-1), self.bias)
 
 
 @dataclass(frozen=True)
@@ -83,18 +94,21 @@ class AlphaBeta:
         if abs(self.alpha - self.beta - 1.0) > 1e-9:
             raise ValueError(f"αβ-rule needs alpha - beta = 1 (got alpha={self.alpha}, beta={self.beta})")
 
-    def linear(self, x, weight, bias, relevance):
+    def linear(self, x, weight, bias, relevance, z=None, track: bool = True):
         xp, xn = x.clamp(min=0), x.clamp(max=0)
         wp, wn = weight.clamp(min=0), weight.clamp(max=0)
         b = torch.zeros(weight.shape[0], dtype=x.dtype) if bias is None else bias
         F = torch.nn.functional.linear
         zp = F(xp, wp) + F(xn, wn)  # Σ_i z_ij⁺
         zn = F(xp, wn) + F(xn, wp)  # Σ_i z_ij⁻
-        sp = _divide(relevance, zp + b.clamp(min=0) + self.epsilon)
-        sn = _divide(relevance, zn + b.clamp(max=0) - self.epsilon)
-        r_in = self.alpha * (xp * (sp @ wp) + xn * (sp @ wn)) - self.beta * (xp * (sn @ wn) + xn * (sn @ wp))
-        absorbed = (self.alpha * sp * b.clamp(min=0) - self.beta * sn * b.clamp(max=0)).sum(-1)
-        return _spread(x, r_in, absorbed, self.bias)
+        sp = _divide(relevance, zp + b.clamp(min=0) + self.epsilon, self.epsilon)
+        r_in = self.alpha * (xp * (sp @ wp) + xn * (sp @ wn))
+        share = self.alpha * sp * b.clamp(min=0)
+        if self.beta:
+            sn = _divide(relevance, zn + b.clamp(max=0) - self.epsilon, self.epsilon)
+            r_in = r_in - self.beta * (xp * (sn @ wn) + xn * (sn @ wp))
+            share = share - self.beta * sn * b.clamp(max=0)
+        return _spread(x, r_in, share.sum(-1), self.bias)
 
 
 def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as in the literature)
@@ -102,17 +116,19 @@ def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as i
     return AlphaBeta(1.0, 0.0, bias=bias)
 
 
-def aggregation(weight: torch.Tensor, x: torch.Tensor, relevance: torch.Tensor, epsilon: float = 1e-9):
+def aggregation(agg, x, relevance, epsilon: float = 1e-9, y=None, track: bool = True):
     """Mean aggregation ``y = A x`` over the entity axis: ``x [*B, K, F]``, ``R [h, *B, I, F]``.
 
-    Returns ``(R_x [h, *B, K, F], absorbed [h, *B])``; only the ε stabiliser is absorbed.
+    ``R_k = A[seg_k, k] x_k · R_seg_k / (y_seg_k + ε·sign)``: each item has one segment, so the
+    sum over ``i`` is a gather (``agg`` is a :class:`~lrprl.nets.gn.MeanAggregation`).
+    Returns ``(R_x [h, *B, K, F], absorbed [h, *B] or None)``; only the ε stabiliser is absorbed.
     """
-    a = weight.to(x.dtype)
-    y = torch.matmul(a, x)
-    s = _divide(relevance, _stabilise(y, epsilon))
-    r_in = x * torch.matmul(a.transpose(0, 1), s)
-    absorbed = (relevance - s * y).sum((-1, -2))
-    return r_in, absorbed
+    y = torch.matmul(agg.weight.to(x.dtype), x) if y is None else y
+    d = _stabilise(y, epsilon)
+    s = _divide(relevance, d, epsilon)
+    scale = x * agg.share.to(x.dtype).unsqueeze(-1)  # A[seg_k, k] x_k, not action-wide
+    r_in = s.index_select(-2, agg.segment).mul_(scale)
+    return r_in, (s * (d - y)).sum((-1, -2)) if track else None
 
 
 def make_rule(name: str, epsilon: float = 1e-9, alpha: float = 2.0, beta: float = 1.0, bias: str = "absorb"):

@@ -27,18 +27,19 @@ class MeanAggregation(nn.Module):
     """``y[..., i, :] = Σ_k A[i, k] x[..., k, :]`` with ``A`` a fixed row-normalised 0/1 matrix.
 
     ``A[i, k] = 1/|{k : segment_k = i}|`` (rows of empty segments are 0, giving a zero mean), or
-    ``1/K`` everywhere for a global mean (``segments=None``).
+    ``1/K`` everywhere for a global mean (``segments=None``). Each item belongs to exactly one
+    segment, so ``A`` is also kept as ``segment[k]`` and ``share[k] = A[segment[k], k]``.
     """
 
     def __init__(self, n_items: int, n_segments: int = 1, segments: Sequence[int] | None = None):
         super().__init__()
-        if segments is None:
-            a = torch.full((n_segments, n_items), 1.0 / max(n_items, 1))
-        else:
-            a = torch.zeros(n_segments, n_items)
-            a[torch.as_tensor(segments, dtype=torch.long), torch.arange(n_items)] = 1.0
-            a = a / a.sum(1, keepdim=True).clamp_min(1.0)
+        segment = torch.zeros(n_items, dtype=torch.long) if segments is None else torch.as_tensor(segments)
+        a = torch.zeros(n_segments, n_items)
+        a[segment, torch.arange(n_items)] = 1.0
+        a = a / a.sum(1, keepdim=True).clamp_min(1.0)
         self.register_buffer("weight", a)
+        self.register_buffer("segment", segment.long())
+        self.register_buffer("share", a[segment, torch.arange(n_items)])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.matmul(self.weight.to(x.dtype), x)
