@@ -37,40 +37,55 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--literal-steps", type=int, default=100, help="steps timed for the literal loop (scaled)")
+    parser.add_argument(
+        "--literal-steps", type=int, default=100, help="steps timed for the literal loop (scaled)"
+    )
     args = parser.parse_args()
     torch.manual_seed(0)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, Walker2d-v5, {args.steps} steps x 6 actions")
-    print(f"{'net':<5}{'batched s':>11}{'literal s':>11}{'literal/batched':>17}{'fwd+bwd s':>11}{'batched/fwd+bwd':>17}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, Walker2d-v5, {args.steps} steps x 6 actions"
+    )
+    print(
+        f"{'net':<5}{'batched s':>11}{'literal s':>11}{'literal/batched':>17}{'fwd+bwd s':>11}{'batched/fwd+bwd':>17}"
+    )
     for net in ("gn", "mlp"):
-        env = make_env("walker2d", "graph" if net == "gn" else "flat", seed=0)
-        actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec)
-        states = env.rollout(args.steps, break_when_any_done=False)
-        lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
-        policy = lrp.policy
-        keys = [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")] if isinstance(policy, GNPolicy) else ["observation"]
-
-        def batched():
-            lrp(states)
-
-        def forward_backward():
-            inputs = [states[k].clone().requires_grad_(True) for k in keys]
-            loc, _ = policy(*inputs)
-            loc.sum().backward()
-
-        def literal():
-            for t in range(args.literal_steps):
-                inputs = [states[k][t : t + 1].clone().requires_grad_(True) for k in keys]
-                loc, _ = policy(*inputs)
-                for i in range(loc.shape[-1]):
-                    grads = torch.autograd.grad(loc[0, i], inputs, retain_graph=True, allow_unused=True)
-                    [x * g for x, g in zip(inputs, grads) if g is not None]
-
-        batched(), forward_backward()  # warm-up
-        b = timed(batched, args.repeats)
-        fb = timed(forward_backward, args.repeats)
-        lit = timed(literal, 1) * args.steps / args.literal_steps
+        b, lit, fb = bench_net(net, args)
         print(f"{net:<5}{b:>11.3f}{lit:>11.2f}{lit / b:>17.1f}{fb:>11.3f}{b / fb:>17.2f}")
+
+
+def bench_net(net, args):
+    """(batched LRP s, literal loop s scaled to all steps, forward+backward s) for one net."""
+    env = make_env("walker2d", "graph" if net == "gn" else "flat", seed=0)
+    actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec)
+    states = env.rollout(args.steps, break_when_any_done=False)
+    lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
+    policy = lrp.policy
+    keys = (
+        [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")]
+        if isinstance(policy, GNPolicy)
+        else ["observation"]
+    )
+
+    def batched():
+        lrp(states)
+
+    def forward_backward():
+        inputs = [states[k].clone().requires_grad_(True) for k in keys]
+        loc, _ = policy(*inputs)
+        loc.sum().backward()
+
+    def literal():
+        for t in range(args.literal_steps):
+            inputs = [states[k][t : t + 1].clone().requires_grad_(True) for k in keys]
+            loc, _ = policy(*inputs)
+            for i in range(loc.shape[-1]):
+                grads = torch.autograd.grad(loc[0, i], inputs, retain_graph=True, allow_unused=True)
+                [x * g for x, g in zip(inputs, grads) if g is not None]
+
+    batched(), forward_backward()  # warm-up
+    b = timed(batched, args.repeats)
+    fb = timed(forward_backward, args.repeats)
+    return b, timed(literal, 1) * args.steps / args.literal_steps, fb
 
 
 if __name__ == "__main__":

@@ -105,7 +105,9 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float]:
 
 def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float | None]:
     with tempfile.TemporaryDirectory() as d:
-        cfg = config_for("mlp", total_frames=frames, init_random_frames=random_frames, eval_every=0, checkpoint_every=0)
+        cfg = config_for(
+            "mlp", total_frames=frames, init_random_frames=random_frames, eval_every=0, checkpoint_every=0
+        )
         cfg.sac.buffer_size = frames
         start = time.perf_counter()
         train(cfg, d)
@@ -145,7 +147,14 @@ def main():
     if args.sb3:
         ours, sb3 = bench_env_steps(args.frames, args.frames // 3)
         line = f"MLP-SAC env-steps/s with updates ({args.frames} frames, {args.frames // 3} random): lrprl {ours:.1f}"
-        print(line + (f", SB3 {sb3:.1f}, lrprl/SB3 {ours / sb3:.2f}" if sb3 else ", SB3 not installed (make bench-sb3)"))
+        print(
+            line
+            + (
+                f", SB3 {sb3:.1f}, lrprl/SB3 {ours / sb3:.2f}"
+                if sb3
+                else ", SB3 not installed (make bench-sb3)"
+            )
+        )
 
 
 if __name__ == "__main__":

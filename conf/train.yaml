@@ -11,6 +11,7 @@ seed: 0
 device: auto        # auto = CUDA where present
 torch_threads: 0    # 0 = torch's default
 progress: true
+explain_during_training: false   # log LRP relevance (/relevance) at every evaluation
 
 hydra:
   run:   # deterministic, so relaunching the same command resumes the run

@@ -93,12 +93,17 @@ def restore(ckpt_dir: Path, replay_buffer) -> tuple[Path, dict, list[str]] | Non
     return None
 
 
-def load(folder: Path, replay_buffer) -> dict:
-    """Load ``state.pt`` safely and the replay buffer into ``replay_buffer``; clear error if corrupt."""
+def load_state(folder: Path) -> dict:
+    """Only ``state.pt`` (networks, optimiser, counters) — enough to use a trained policy."""
     try:
-        state = torch.load(folder / "state.pt", weights_only=True, map_location="cpu")
+        return torch.load(folder / "state.pt", weights_only=True, map_location="cpu")
     except Exception as e:
         raise CheckpointError(f"checkpoint {folder} is unreadable ({type(e).__name__}: {e})") from e
+
+
+def load(folder: Path, replay_buffer) -> dict:
+    """Load ``state.pt`` safely and the replay buffer into ``replay_buffer``; clear error if corrupt."""
+    state = load_state(folder)
     try:
         _load_buffer(replay_buffer, folder / "replay.pt")
     except Exception as e:

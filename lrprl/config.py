@@ -83,6 +83,48 @@ class TrainConfig:
     device: str = "auto"  # auto (CUDA where present) | cpu | cuda | cuda:N
     torch_threads: int = 0  # 0: leave torch's default
     progress: bool = True
+    explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
+
+
+class RuleName(Enum):
+    epsilon = "epsilon"
+    alphabeta = "alphabeta"
+    zplus = "zplus"
+
+
+class Sign(Enum):
+    signed = "signed"
+    abs = "abs"
+
+
+@dataclass
+class RuleConfig:
+    name: RuleName = RuleName.epsilon
+    epsilon: float = 1e-9  # ε → 0 is LRP-0 (the authors' ≈1e-16)
+    alpha: float = 2.0  # αβ-rule, α − β = 1
+    beta: float = 1.0
+    bias: str = "absorb"  # absorb | spread
+
+
+@dataclass
+class ExplainConfig:
+    runs: list[str] = field(default_factory=list)  # run directories and/or sweep directories
+    episodes: int = 20  # per run (paper: 10 seeds × 20 episodes)
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    sign: Sign = Sign.signed
+    out: str | None = None  # default: <the single run or sweep>/explain
+    log_to_runs: bool = True  # add the result to each run's run.mcap (/relevance)
+    training: bool = True  # also plot importance over training from /relevance logged while training
+    torch_threads: int = 0
+
+
+def explain_dir(out, runs) -> str:
+    """Where lrprl-explain writes: ``out``, else ``<first run or sweep>/explain``."""
+    if out:
+        return str(out)
+    if runs:
+        return f"{runs[0]}/explain"
+    raise ValueError("lrprl-explain needs runs=[DIR,...] (run or sweep directories)")
 
 
 def ablation_tag(kind, entities, joints, mode) -> str:
@@ -96,8 +138,10 @@ def ablation_tag(kind, entities, joints, mode) -> str:
 
 
 def register() -> None:
-    """Register the schema (``train_schema``) and the ``lrprl.tag`` resolver used by ``conf/train.yaml``."""
+    """Register the schemas (``train_schema``, ``explain_schema``) and the resolvers used in ``conf/``."""
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+    ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
     from omegaconf import OmegaConf
 
     OmegaConf.register_new_resolver("lrprl.tag", ablation_tag, replace=True)
+    OmegaConf.register_new_resolver("lrprl.explain_dir", explain_dir, replace=True)

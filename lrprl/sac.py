@@ -26,13 +26,14 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm import tqdm
 
 from lrprl import checkpoint
 from lrprl.envs import make_env, validate
 from lrprl.logging import MCAPLogger, McapWriter, read_log, write_log
+from lrprl.lrp import LRP
+from lrprl.lrp.algorithm import RELEVANCE_TOPIC, average, relevance_message, rollout_states
 from lrprl.nets import build_actor_critic
 
 RESULT = "result.json"
@@ -136,20 +137,16 @@ def update(loss: SACLoss, target: SoftUpdate, optimizer, batch: TensorDictBase) 
 
 
 @torch.no_grad()
-def evaluate(env, actor, episodes: int) -> dict:
-    """Mean return, length and final-step success of ``episodes`` deterministic episodes."""
-    returns, lengths, successes = [], [], []
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(episodes):
-            td = env.rollout(max_steps=10**7, policy=actor, break_when_any_done=True)
-            returns.append(td["next", "reward"].sum().item())
-            lengths.append(td.shape[0])
-            if ("next", "is_success") in td.keys(True):
-                successes.append(float(td["next", "is_success"][-1]))
-    out = {"return": sum(returns) / episodes, "length": sum(lengths) / episodes}
-    if successes:
-        out["success"] = sum(successes) / episodes
-    return out
+def evaluate(env, actor, episodes: int) -> tuple[dict, TensorDictBase]:
+    """Mean return, length and final-step success of ``episodes`` deterministic episodes, and
+    the visited states (for explaining the policy during training)."""
+    states = rollout_states(env, actor, episodes)
+    done = states["next", "done"].squeeze(-1)
+    returns = states["next", "episode_reward"][done].squeeze(-1)
+    out = {"return": returns.mean().item(), "length": states.shape[0] / episodes}
+    if ("next", "is_success") in states.keys(True):
+        out["success"] = states["next", "is_success"][done].float().mean().item()
+    return out, states
 
 
 def read_result(run_dir: Path) -> dict | None:
@@ -275,9 +272,17 @@ def train(cfg, run_dir) -> dict:
                 if budget["eval_every"] > 0 and (
                     _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]
                 ):
-                    ev = {"frame": frames, **evaluate(eval_env, actor, budget["eval_episodes"])}
+                    metrics, states = evaluate(eval_env, actor, budget["eval_episodes"])
+                    ev = {"frame": frames, **metrics}
                     progress["evals"].append(ev)
                     logger.log_metrics({f"eval/{k}": v for k, v in ev.items() if k != "frame"}, frames)
+                    if config["explain_during_training"]:
+                        graph = env.entity_graph
+                        r = average(LRP(actor, graph, track_absorbed=False)(states).entities)
+                        message = relevance_message(
+                            r, frames, graph.action_names, graph.entities, source="training"
+                        )
+                        writer.log(RELEVANCE_TOPIC, message)
                     bar.set_postfix(eval_return=f"{ev['return']:.2f}")
                 now = time.perf_counter()
                 logger.log_metrics(

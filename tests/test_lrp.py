@@ -50,7 +50,9 @@ def test_conservation_without_and_with_biases(robot, net):
             assert (total - ex.output).abs().max() > 1e-3  # biases do take relevance
             torch.testing.assert_close(total + ex.absorbed, ex.output, rtol=1e-6, atol=1e-10)
         spread = LRP(p, entity_graph(robot), Epsilon(1e-12, bias="spread"))(td)
-        torch.testing.assert_close(spread.entities.sum(-1) + spread.absorbed, spread.output, rtol=1e-6, atol=1e-10)
+        torch.testing.assert_close(
+            spread.entities.sum(-1) + spread.absorbed, spread.output, rtol=1e-6, atol=1e-10
+        )
 
 
 def test_a_linear_policy_gives_w_times_x():
@@ -78,10 +80,17 @@ def explicit_linear(rule, x, w, b, r):
     return torch.einsum("boi,hbo->hbi", rule.alpha * zp / dp[..., None] - rule.beta * zn / dn[..., None], r)
 
 
-@pytest.mark.parametrize("rule", [Epsilon(1e-9), Epsilon(0.3), AlphaBeta(2.0, 1.0), AlphaBeta(1.5, 0.5), ZPlus()])
+@pytest.mark.parametrize(
+    "rule", [Epsilon(1e-9), Epsilon(0.3), AlphaBeta(2.0, 1.0), AlphaBeta(1.5, 0.5), ZPlus()]
+)
 def test_each_rule_matches_its_explicit_matrix_form(rule):
     torch.manual_seed(1)
-    x, w, b, r = torch.randn(7, 5).double(), torch.randn(4, 5).double(), torch.randn(4).double(), torch.randn(3, 7, 4).double()
+    x, w, b, r = (
+        torch.randn(7, 5).double(),
+        torch.randn(4, 5).double(),
+        torch.randn(4).double(),
+        torch.randn(3, 7, 4).double(),
+    )
     got, _ = rule.linear(x, w, b, r)
     torch.testing.assert_close(got, explicit_linear(rule, x, w, b, r), rtol=1e-9, atol=1e-9)
 

@@ -24,13 +24,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from lrprl.lrp.engine import LRP
 
 SIGNS = ("signed", "abs")
+RELEVANCE_TOPIC = "/relevance"
 
 
 @torch.no_grad()
 def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
     """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``."""
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        runs = [env.rollout(max_steps=max_steps, policy=actor, break_when_any_done=True) for _ in range(episodes)]
+        runs = [
+            env.rollout(max_steps=max_steps, policy=actor, break_when_any_done=True) for _ in range(episodes)
+        ]
     return torch.cat(runs, 0)
 
 
@@ -76,4 +79,18 @@ def scores(r: torch.Tensor) -> dict[str, list]:
         "heatmap": heatmap(r).tolist(),
         "entity_importance": entity_importance(r).tolist(),
         "joint_importance": joint_importance(r).tolist(),
+    }
+
+
+def relevance_message(r: torch.Tensor, frame: int, actions, entities, **extra) -> dict:
+    """A ``/relevance`` MCAP message: the flattened matrix, its shape and names, the importances."""
+    return {
+        "frame": frame,
+        "relevance": r.reshape(-1).tolist(),
+        "shape": list(r.shape),
+        "actions": list(actions),
+        "entities": list(entities),
+        "entity_importance": entity_importance(r).tolist(),
+        "joint_importance": joint_importance(r).tolist(),
+        **extra,
     }

@@ -89,7 +89,9 @@ class LRP:
         ex.entities                 # [*B, h, C]
     """
 
-    def __init__(self, actor, graph: EntityGraph, rule=None, track_absorbed: bool = True, chunk_size: int = 64):
+    def __init__(
+        self, actor, graph: EntityGraph, rule=None, track_absorbed: bool = True, chunk_size: int = 64
+    ):
         self.actor, self.graph, self.rule = actor, graph, rule or Epsilon()
         self.policy = policy_module(actor)
         self.epsilon = getattr(self.rule, "epsilon", 1e-9)
@@ -153,7 +155,9 @@ class LRP:
     def _aggregate(self, rec: Recorder, name: str, relevance, absorbed):
         """The proportional rule of the mean aggregation ``name``."""
         agg = self.policy.get_submodule(name)
-        r, a = aggregation(agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track)
+        r, a = aggregation(
+            agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track
+        )
         return r, _accumulate(absorbed, a)
 
     def _gn(self, policy: GNPolicy, rec: Recorder, r_loc, absorbed):

@@ -33,7 +33,9 @@ class Recorder:
     def _hook(self, name):
         def store(module, args, output):
             if name in self.inputs:
-                raise RuntimeError(f"{name} was called twice in one forward pass; LRP needs one call per module")
+                raise RuntimeError(
+                    f"{name} was called twice in one forward pass; LRP needs one call per module"
+                )
             self.inputs[name] = args[0].detach()
             self.outputs[name] = output.detach()
 

@@ -1,0 +1,19 @@
+# lrprl-explain: LRP explanation of trained runs (Algorithm 1). Schema: lrprl/config.py (ExplainConfig).
+#   lrprl-explain runs=[multirun/2026-12-13/10-00-00]      # every done run below a sweep
+#   lrprl-explain runs=[runs/fetch_reach/gn/none/seed0] rule.name=zplus sign=abs
+defaults:
+  - explain_schema
+  - _self_
+
+runs: []
+episodes: 20
+sign: signed          # signed (authors) | abs
+log_to_runs: true
+training: true
+out: null
+
+hydra:
+  run:
+    dir: ${lrprl.explain_dir:${out},${runs}}
+  job:
+    chdir: false

@@ -1,0 +1,74 @@
+"""Figures in the paper's layout (matplotlib, Agg backend: files only, no screen)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _label(name: str) -> str:
+    return name.replace("_", " ")
+
+
+def heatmap_figure(heat: np.ndarray, actions: Sequence[str], entities: Sequence[str], path, title: str = ""):
+    """Figure 1: actions (rows) × entities (columns), each row normalised by its max."""
+    heat = np.asarray(heat)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(entities), 1.0 + 0.6 * len(actions)))
+    im = ax.imshow(heat, cmap="viridis", vmin=0, vmax=1, aspect="auto")
+    ax.set_xticks(range(len(entities)), [_label(e) for e in entities], rotation=45, ha="right")
+    ax.set_yticks(range(len(actions)), [_label(a) for a in actions])
+    ax.set_xlabel("observation entity")
+    ax.set_ylabel("action (joint)")
+    for i in range(heat.shape[0]):
+        for j in range(heat.shape[1]):
+            ax.text(
+                j,
+                i,
+                f"{heat[i, j]:.2f}",
+                ha="center",
+                va="center",
+                color="w" if heat[i, j] < 0.6 else "k",
+                fontsize=8,
+            )
+    fig.colorbar(im, ax=ax, fraction=0.046)
+    ax.set_title(title or "LRP relevance, normalised per action")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def bars(ax, names, values, errors=None, title="", ylabel="", color="C0"):
+    x = np.arange(len(names))
+    ax.bar(x, values, yerr=errors, color=color, capsize=3)
+    ax.set_xticks(x, [_label(n) for n in names], rotation=45, ha="right")
+    ax.set_title(title)
+    ax.set_ylabel(ylabel)
+
+
+def importance_figure(entities, entity_imp, actions, joint_imp, path, entity_err=None, joint_err=None):
+    """Entity importance (observation) and joint importance (action), each normalised by its max."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(4 + 0.5 * (len(entities) + len(actions)), 3.8))
+    bars(a, entities, entity_imp, entity_err, "entity importance (observation)", "importance / max")
+    bars(b, actions, joint_imp, joint_err, "joint importance (action)", "importance / max", color="C1")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def importance_over_training_figure(frames, importances: np.ndarray, entities, path):
+    """Entity importance (rows of ``importances`` ``[T, C]``) against training frames."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for c, name in enumerate(entities):
+        ax.plot(frames, importances[:, c], marker="o", ms=3, label=_label(name))
+    ax.set_xlabel("training frames")
+    ax.set_ylabel("entity importance / max")
+    ax.set_title("entity importance while learning")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

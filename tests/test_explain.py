@@ -1,0 +1,77 @@
+"""lrprl-explain on real trained runs: files, aggregation over seeds, MCAP logging, training curves."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from helpers import config
+
+from lrprl import checkpoint
+from lrprl.explain import find_runs, load_policy
+from lrprl.logging import read_log
+from lrprl.sac import train
+
+EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    for seed in (0, 1):
+        train(
+            config("env=fetch_reach", "net=gn", f"seed={seed}", "explain_during_training=true"),
+            root / f"seed{seed}",
+        )
+    (root / "broken").mkdir()
+    (root / "broken" / "result.json").write_text(json.dumps({"status": "failed"}))
+    return root
+
+
+def test_loaded_policy_has_the_checkpointed_weights(sweep):
+    actor, cfg, frames = load_policy(sweep / "seed0")
+    assert frames == 400 and cfg["seed"] == 0
+    state = checkpoint.load_state(checkpoint.latest(sweep / "seed0" / "checkpoints"))
+    saved = {k: v for k, v in state["loss"].items() if k.startswith("actor_network_params")}
+    assert saved
+    current = actor.state_dict()
+    for key, value in saved.items():
+        assert torch.equal(current[key.removeprefix("actor_network_params.")], value), key
+
+
+def test_explain_app_over_a_sweep(sweep, tmp_path):
+    out = tmp_path / "explained"
+    proc = subprocess.run(
+        [EXPLAIN, f"runs=[{sweep}]", "episodes=2", f"out={out}"], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads((out / "relevance.json").read_text())
+    assert report["entities"][-1] == "goal" and len(report["actions"]) == 7
+    assert len(report["per_run"]) == 2 and report["per_run"][0]["steps"] == 100  # 2 episodes × 50
+    assert [s["run_dir"].endswith("broken") for s in report["skipped"]] == [True]
+    per_run = np.array([r["relevance"] for r in report["per_run"]])
+    np.testing.assert_allclose(report["relevance"], per_run.mean(0), rtol=1e-6)
+    heat = np.array(report["heatmap"])
+    np.testing.assert_allclose(heat.max(1), 1.0)
+    assert max(report["entity_importance"]) == 1.0 and max(report["joint_importance"]) == 1.0
+    npz = np.load(out / "relevance.npz")
+    np.testing.assert_allclose(npz["per_run"], per_run, rtol=1e-6)
+    for fig in ("heatmap.png", "importance.png", "importance_over_training.png"):
+        assert (out / fig).stat().st_size > 5000, fig
+    log = read_log(sweep / "seed0" / "run.mcap")
+    assert log.complete
+    sources = [m["source"] for m in log.topic("/relevance")]
+    assert sources.count("training") == 2 and sources[-1] == "lrprl-explain"  # one per evaluation, then ours
+    training = [m for m in log.topic("/relevance") if m["source"] == "training"]
+    assert [m["frame"] for m in training] == [200, 400]
+    assert len(training[0]["relevance"]) == 7 * 8
+
+
+def test_explain_rejects_a_path_that_is_not_there(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        find_runs([tmp_path / "nope"])
+    proc = subprocess.run([EXPLAIN, "runs=[]"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "needs runs" in proc.stdout + proc.stderr
