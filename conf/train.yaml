@@ -8,6 +8,8 @@ defaults:
   - _self_
 
 seed: 0
+setting: ""         # sweepable ablation: standard | occlude:<entity> | block:<joint>
+sweep_name: default # lrprl-train -m lands in multirun/<sweep_name>/ (a re-run skips done jobs)
 device: auto        # auto = CUDA where present
 torch_threads: 0    # 0 = torch's default
 progress: true
@@ -15,9 +17,12 @@ explain_during_training: false   # log LRP relevance (/relevance) at every evalu
 
 hydra:
   run:   # deterministic, so relaunching the same command resumes the run
-    dir: runs/${env.name}/${net.kind}/${lrprl.tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode}}/seed${seed}
+    dir: runs/${lrprl.run_path:${env.name},${net.kind},${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting},${seed}}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${env.name}/${net.kind}/${lrprl.tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode}}/seed${seed}
+    dir: multirun/${sweep_name}
+    subdir: ${lrprl.run_path:${env.name},${net.kind},${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting},${seed}}
   job:
     chdir: false
+  callbacks:
+    validate_sweep:   # every job's names are checked before any job starts
+      _target_: lrprl.sweep.ValidateSweep

@@ -77,6 +77,8 @@ class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     net: NetConfig = field(default_factory=NetConfig)
     ablation: AblationConfig = field(default_factory=AblationConfig)
+    # the sweepable form of an ablation: standard | occlude:<entity> | block:<joint> ('' = use ablation)
+    setting: str = ""
     sac: SACConfig = field(default_factory=SACConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)
     seed: int = 0
@@ -84,6 +86,7 @@ class TrainConfig:
     torch_threads: int = 0  # 0: leave torch's default
     progress: bool = True
     explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
+    sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
 
 
 class RuleName(Enum):
@@ -127,14 +130,24 @@ def explain_dir(out, runs) -> str:
     raise ValueError("lrprl-explain needs runs=[DIR,...] (run or sweep directories)")
 
 
-def ablation_tag(kind, entities, joints, mode) -> str:
+def ablation_tag(kind, entities, joints, mode, setting="") -> str:
     """A run-directory name for an ablation: ``none``, ``occlude-torso``, ``block-lock-foot+leg``."""
     kind = getattr(kind, "name", kind)
+    if setting and setting not in ("standard", "none"):
+        kind, _, names = str(setting).partition(":")
+        entities = joints = names.split("+")
     if kind == "occlude":
         return "occlude-" + "+".join(entities)
     if kind == "block":
         return f"block-{getattr(mode, 'name', mode)}-" + "+".join(joints)
     return "none"
+
+
+def run_path(env, net, kind, entities, joints, mode, setting, seed) -> str:
+    """``<env>/<net>/<ablation tag>/seed<seed>``: where a run lives inside runs/ or a sweep."""
+    return (
+        f"{env}/{getattr(net, 'name', net)}/{ablation_tag(kind, entities, joints, mode, setting)}/seed{seed}"
+    )
 
 
 def register() -> None:
@@ -143,5 +156,5 @@ def register() -> None:
     ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
     from omegaconf import OmegaConf
 
-    OmegaConf.register_new_resolver("lrprl.tag", ablation_tag, replace=True)
+    OmegaConf.register_new_resolver("lrprl.run_path", run_path, replace=True)
     OmegaConf.register_new_resolver("lrprl.explain_dir", explain_dir, replace=True)

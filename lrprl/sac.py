@@ -59,12 +59,43 @@ def config_hash(config: dict) -> str:
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def parse_setting(setting: str) -> tuple[str, list[str]]:
+    """``standard`` | ``occlude:<entity>[+<entity>…]`` | ``block:<joint>[+…]`` → (kind, names)."""
+    if setting in ("standard", "none"):
+        return "none", []
+    kind, _, names = setting.partition(":")
+    if kind not in ("occlude", "block") or not names:
+        raise ValueError(
+            f"bad setting {setting!r}; use standard, occlude:<entity>[+<entity>] or block:<joint>[+<joint>]"
+        )
+    return kind, names.split("+")
+
+
+def setting_of(config: dict) -> str:
+    """The canonical setting name of a run (``standard``, ``occlude:torso``, ``block:foot``)."""
+    kind, names = ablation_of(config)
+    return "standard" if kind == "none" else f"{kind}:{'+'.join(names)}"
+
+
+def ablation_of(config: dict) -> tuple[str, list[str]]:
+    """(kind, names) of a run: from ``setting`` when given, else from the ``ablation`` group."""
+    if config.get("setting"):
+        if config["ablation"]["kind"] != "none":
+            raise ValueError("give either setting=... or ablation=..., not both")
+        return parse_setting(config["setting"])
+    ablation = config["ablation"]
+    kind = ablation["kind"]
+    return kind, list(
+        ablation["entities"] if kind == "occlude" else ablation["joints"] if kind == "block" else []
+    )
+
+
 def env_kwargs(config: dict) -> dict:
     """Arguments of :func:`lrprl.envs.make_env` for a run config; checks every name first."""
     ablation, env = config["ablation"], config["env"]
-    kind = ablation["kind"]
-    occlude = list(ablation["entities"]) if kind == "occlude" else []
-    block = list(ablation["joints"]) if kind == "block" else []
+    kind, names = ablation_of(config)
+    occlude = names if kind == "occlude" else []
+    block = names if kind == "block" else []
     if kind == "occlude" and not occlude:
         raise ValueError("ablation=occlude needs ablation.entities=[...]")
     if kind == "block" and not block:
@@ -203,17 +234,17 @@ def train(cfg, run_dir) -> dict:
     if previous and previous.get("status") == "done" and previous.get("config_hash") == chash:
         return previous
     budget, sac = config["budget"], config["sac"]
-    if config["torch_threads"]:
-        torch.set_num_threads(config["torch_threads"])
-    device = resolve_device(config["device"])
-    torch.manual_seed(config["seed"])
-    env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
-
+    env_kwargs(config)  # a bad name is a clear error before anything is written
     progress = {"frames": 0, "episodes": 0, "updates": 0, "evals": []}
     result = {"status": "running", "config_hash": chash, "config": config}
     graph_only = [k for k in ("observation",) if config["net"]["kind"] == "gn"]
     collector = writer = None
     try:
+        if config["torch_threads"]:
+            torch.set_num_threads(config["torch_threads"])
+        device = resolve_device(config["device"])
+        torch.manual_seed(config["seed"])
+        env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
         restored = checkpoint.restore(run_dir / CHECKPOINTS, buffer)
         if restored is not None:
             folder, state, skipped = restored

@@ -1,0 +1,246 @@
+"""The evaluation-phase report (paper §4.2, Figures 2 and 3): one section per (env, net).
+
+For each group of runs: a table of settings (final performance mean ± 95 % CI over seeds,
+normalised by the standard setting), pairwise p-value matrices for occlusions and blockings,
+and — given an explanation (``relevance.json``) — the faithfulness of LRP: rank correlation
+between each entity's (joint's) importance and the performance drop when it is occluded
+(blocked). Failed, diverged and missing runs are listed, never dropped silently.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lrprl.analysis import stats  # noqa: E402
+from lrprl.analysis.collect import collect, write_csv  # noqa: E402
+from lrprl.analysis.figures import bars, heatmap_figure  # noqa: E402
+
+
+def summarise(rows: list[dict], method: str = "welch") -> dict:
+    """Per setting statistics, p-value matrices and the expected-but-absent runs of one group."""
+    done = [r for r in rows if r["status"] == "done" and r["final_performance"] is not None]
+    by_setting: dict[str, list[dict]] = defaultdict(list)
+    for r in done:
+        by_setting[r["setting"]].append(r)
+    standard = [r["final_performance"] for r in by_setting.get("standard", [])]
+    std_mean = float(np.mean(standard)) if standard else math.nan
+    settings = {}
+    for name, runs in sorted(by_setting.items(), key=lambda kv: (kv[0] != "standard", kv[0])):
+        finals = [r["final_performance"] for r in runs]
+        m, lo, hi = stats.mean_ci(finals)
+        curves = [r["eval_curve"] for r in runs if r.get("eval_curve")]
+        n = min(map(len, curves)) if curves else 0
+        settings[name] = {
+            "n": len(finals),
+            "seeds": sorted(r["seed"] for r in runs),
+            "mean": m,
+            "ci_low": lo,
+            "ci_high": hi,
+            "normalised": stats.normalised(m, std_mean),
+            "normalised_ci": [stats.normalised(lo, std_mean), stats.normalised(hi, std_mean)],
+            "finals": finals,
+            "curve": np.mean([c[:n] for c in curves], 0).tolist() if n else [],
+        }
+    groups = {}
+    for kind in ("occlude", "block"):
+        names = (
+            ["standard", *(s for s in settings if s.startswith(kind + ":"))] if "standard" in settings else []
+        )
+        if len(names) > 1:
+            sub = {n: settings[n] for n in names}
+            groups[kind] = {"settings": names, "p": stats.p_matrix(sub, method).tolist()}
+    seeds = sorted({r["seed"] for r in rows if "seed" in r})
+    present = {(r["setting"], r["seed"]) for r in rows if "setting" in r}
+    all_settings = sorted({r["setting"] for r in rows if "setting" in r})
+    absent = [f"{s} seed {k}" for s in all_settings for k in seeds if (s, k) not in present]
+    problems = [r for r in rows if r["status"] != "done"]
+    return {"settings": settings, "tests": groups, "method": method, "absent": absent, "problems": problems}
+
+
+def faithfulness(summary: dict, relevance: dict | None) -> dict:
+    """Rank correlation of LRP importance with the performance drop, for entities and joints."""
+    if relevance is None:
+        return {}
+    out = {}
+    for kind, names, imp in (
+        ("occlude", relevance["entities"], relevance["entity_importance"]),
+        ("block", relevance["actions"], relevance["joint_importance"]),
+    ):
+        pairs = [
+            (name, imp[i], 1 - summary["settings"][f"{kind}:{name}"]["normalised"])
+            for i, name in enumerate(names)
+            if f"{kind}:{name}" in summary["settings"]
+        ]
+        if pairs:
+            corr = stats.rank_correlation([p[1] for p in pairs], [p[2] for p in pairs])
+            out[kind] = {
+                "items": [p[0] for p in pairs],
+                "importance": [p[1] for p in pairs],
+                "drop": [p[2] for p in pairs],
+                **corr,
+            }
+    return out
+
+
+def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
+    """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
+    normalised final performance with 95 % CI, p-value matrix (p ≤ 0.05 marked)."""
+    rows = [k for k in ("occlude", "block") if k in summary["tests"]]
+    if not rows:
+        return
+    fig, axes = plt.subplots(len(rows), 3, figsize=(16, 4.6 * len(rows)), squeeze=False)
+    for ax_row, kind in zip(axes, rows):
+        names = summary["tests"][kind]["settings"]
+        items = [n.partition(":")[2] or "standard" for n in names]
+        imp_ax, perf_ax, p_ax = ax_row
+        if relevance is not None:
+            labels, key = (
+                (relevance["entities"], "entity_importance")
+                if kind == "occlude"
+                else (relevance["actions"], "joint_importance")
+            )
+            bars(
+                imp_ax,
+                labels,
+                relevance[key],
+                title=f"LRP {'entity' if kind == 'occlude' else 'joint'} importance",
+                ylabel="importance / max",
+            )
+        else:
+            imp_ax.text(0.5, 0.5, "no relevance.json given", ha="center", va="center")
+            imp_ax.set_axis_off()
+        s = [summary["settings"][n] for n in names]
+        values = np.array([x["normalised"] for x in s])
+        err = np.array([[v - x["normalised_ci"][0], x["normalised_ci"][1] - v] for v, x in zip(values, s)]).T
+        err = np.nan_to_num(np.abs(err))
+        bars(
+            perf_ax,
+            items,
+            values,
+            err,
+            f"final performance after {'occlusion' if kind == 'occlude' else 'blocking'}",
+            "relative to standard",
+            color="C2",
+        )
+        p = np.array(summary["tests"][kind]["p"])
+        im = p_ax.imshow(p, vmin=0, vmax=1, cmap="magma_r")
+        p_ax.set_xticks(range(len(items)), [i.replace("_", " ") for i in items], rotation=45, ha="right")
+        p_ax.set_yticks(range(len(items)), [i.replace("_", " ") for i in items])
+        for i in range(len(items)):
+            for j in range(len(items)):
+                if i != j and not math.isnan(p[i, j]):
+                    p_ax.text(
+                        j,
+                        i,
+                        f"{p[i, j]:.2f}" + ("*" if p[i, j] <= 0.05 else ""),
+                        ha="center",
+                        va="center",
+                        fontsize=7,
+                    )
+        p_ax.set_title(f"p-values ({summary['method']}); * p ≤ 0.05")
+        fig.colorbar(im, ax=p_ax, fraction=0.046)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fmt(x, digits=3):
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dict:
+    """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = collect(sweeps)
+    write_csv(rows, out / "runs.csv")
+    relevance = json.loads(Path(relevance_path).read_text()) if relevance_path else None
+    groups: dict[tuple, list] = defaultdict(list)
+    for r in rows:
+        groups[(r.get("env", "?"), r.get("net", "?"))].append(r)
+    md = [
+        "# lrprl report",
+        "",
+        f"Sweeps: {', '.join(map(str, sweeps))}. Runs: {len(rows)} "
+        f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}.",
+        "",
+    ]
+    full = {}
+    if relevance is not None:
+        heatmap_figure(
+            np.array(relevance["heatmap"]),
+            relevance["actions"],
+            relevance["entities"],
+            out / "heatmap.png",
+            f"{relevance['env']} {relevance['net'].upper()}: LRP relevance (Figure 1)",
+        )
+        md += [
+            "## Explanation (Figure 1)",
+            "",
+            f"From `{relevance_path}` ({len(relevance['per_run'])} seeds × "
+            f"{relevance['episodes']} episodes).",
+            "",
+            "![heatmap](heatmap.png)",
+            "",
+        ]
+    for (env, net), group in sorted(groups.items()):
+        summary = summarise(group, method)
+        rel = relevance if relevance is not None and relevance.get("env") == env else None
+        faith = faithfulness(summary, rel)
+        tag = f"{env}_{net}"
+        evaluation_figure(summary, rel, out / f"evaluation_{tag}.png", f"{env} ({net.upper()} agents)")
+        full[tag] = {
+            "summary": {k: v for k, v in summary.items() if k != "problems"},
+            "faithfulness": faith,
+            "problems": [
+                {k: p.get(k) for k in ("run_dir", "setting", "seed", "status", "error")}
+                for p in summary["problems"]
+            ],
+        }
+        md += [
+            f"## {env}, {net.upper()} agents",
+            "",
+            "| setting | seeds | final performance (mean) | 95 % CI | relative to standard |",
+            "|---|---|---|---|---|",
+        ]
+        for name, s in summary["settings"].items():
+            md.append(
+                f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} |"
+            )
+        md.append("")
+        for kind, test in summary["tests"].items():
+            md += [
+                f"p-values vs standard ({kind}): "
+                + ", ".join(f"{n} {_fmt(test['p'][0][i])}" for i, n in enumerate(test["settings"]) if i),
+                "",
+            ]
+        for kind, f in faith.items():
+            what = "entities (occlusion)" if kind == "occlude" else "joints (blocking)"
+            md += [
+                f"Faithfulness, {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
+                f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
+                "",
+            ]
+        if (out / f"evaluation_{tag}.png").exists():
+            md += [f"![evaluation](evaluation_{tag}.png)", ""]
+        if summary["problems"] or summary["absent"]:
+            md += ["Runs not in the statistics:", ""]
+            md += [
+                f"- {p.get('setting', '?')} seed {p.get('seed', '?')}: **{p['status']}** — {p.get('error') or ''} (`{p['run_dir']}`)"
+                for p in summary["problems"]
+            ]
+            md += [f"- {a}: **absent** (no job directory)" for a in summary["absent"]]
+            md.append("")
+    (out / "report.md").write_text("\n".join(md))
+    (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
+    return full
