@@ -4,7 +4,13 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test run lint bench bench-sb3 clean
+.PHONY: install test run lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+
+TRAIN    := $(VENV)/bin/lrprl-train
+EXPLAIN  := $(VENV)/bin/lrprl-explain
+REPORT   := $(VENV)/bin/lrprl-report
+LAUNCHER ?= local   # local (joblib, parallel on this machine) | slurm | basic (sequential)
+LAUNCH   := $(if $(filter basic,$(strip $(LAUNCHER))),,hydra/launcher=$(strip $(LAUNCHER)))
 
 install: $(STAMP)
 
@@ -16,8 +22,33 @@ $(STAMP): pyproject.toml constraints.txt
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# The whole pipeline at a reduced scale (FetchReachJoint, gravity compensated): GN agents,
+# their LRP explanation, the occlusion + blocking sweep with MLP agents, the report.
+# A failed sweep job does not stop the report ("-"): the report lists it.
 run: $(STAMP)
-	$(VENV)/bin/lrprl-train
+	$(TRAIN) -m +experiment=demo_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/demo_explanation] episodes=5
+	-$(TRAIN) -m +experiment=demo_evaluation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
+	@echo "Report: multirun/demo_report/report.md (figures beside it)"
+
+# The paper's experiments at full scale (days on a CPU: use LAUNCHER=slurm on a cluster).
+paper-walker2d: $(STAMP)
+	-$(TRAIN) -m +experiment=walker2d_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/walker2d_explanation] episodes=20
+	-$(TRAIN) -m +experiment=walker2d_evaluation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/walker2d_evaluation] relevance=multirun/walker2d_explanation/explain/relevance.json
+
+paper-fetch-reach: $(STAMP)
+	-$(TRAIN) -m +experiment=fetch_reach_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/fetch_reach_explanation] episodes=20
+	-$(TRAIN) -m +experiment=fetch_reach_evaluation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/fetch_reach_evaluation] relevance=multirun/fetch_reach_explanation/explain/relevance.json
+
+# make report SWEEP=multirun/x [RELEVANCE=multirun/y/explain/relevance.json]
+report: $(STAMP)
+	@test -n "$(SWEEP)" || { echo "usage: make report SWEEP=multirun/<sweep> [RELEVANCE=.../relevance.json]"; exit 2; }
+	$(REPORT) sweeps=[$(SWEEP)] $(if $(RELEVANCE),relevance=$(RELEVANCE))
 
 lint: $(STAMP)
 	$(PY) -m ruff check lrprl tests bench
@@ -25,6 +56,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/train_throughput.py
+	$(PY) bench/lrp_throughput.py
 
 # The same benchmark plus Stable-Baselines3's SAC, from a side environment (.venv-sb3) that sees
 # .venv's packages and adds only SB3 (and pandas) on top.

@@ -121,6 +121,27 @@ class ExplainConfig:
     torch_threads: int = 0
 
 
+class Test(Enum):
+    welch = "welch"
+    student_curves = "student_curves"
+
+
+@dataclass
+class ReportConfig:
+    sweeps: list[str] = field(default_factory=list)
+    relevance: str | None = None
+    test: Test = Test.welch
+    out: str | None = None
+
+
+def report_dir(out, sweeps) -> str:
+    if out:
+        return str(out)
+    if sweeps:
+        return f"{sweeps[0]}/report"
+    raise ValueError("lrprl-report needs sweeps=[DIR,...]")
+
+
 def explain_dir(out, runs) -> str:
     """Where lrprl-explain writes: ``out``, else ``<first run or sweep>/explain``."""
     if out:
@@ -154,7 +175,9 @@ def register() -> None:
     """Register the schemas (``train_schema``, ``explain_schema``) and the resolvers used in ``conf/``."""
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
     ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
+    ConfigStore.instance().store(name="report_schema", node=ReportConfig)
     from omegaconf import OmegaConf
 
     OmegaConf.register_new_resolver("lrprl.run_path", run_path, replace=True)
     OmegaConf.register_new_resolver("lrprl.explain_dir", explain_dir, replace=True)
+    OmegaConf.register_new_resolver("lrprl.report_dir", report_dir, replace=True)

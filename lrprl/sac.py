@@ -46,6 +46,10 @@ class DivergedError(FloatingPointError):
     pass
 
 
+class RunDirConflict(RuntimeError):
+    pass
+
+
 def plain_config(cfg) -> dict:
     """The resolved config as plain JSON-able data (enums as their names)."""
     if isinstance(cfg, DictConfig):
@@ -231,7 +235,13 @@ def train(cfg, run_dir) -> dict:
     config = plain_config(cfg)
     chash = config_hash(config)
     previous = read_result(run_dir)
-    if previous and previous.get("status") == "done" and previous.get("config_hash") == chash:
+    if previous and previous.get("config_hash") not in (None, chash):
+        raise RunDirConflict(
+            f"{run_dir} already holds a run with a different config (hash {previous['config_hash']} != {chash}); "
+            "refusing to mix them. Use another run directory, e.g. for a sweep over other keys "
+            "hydra.sweep.subdir='${hydra.job.override_dirname}'"
+        )
+    if previous and previous.get("status") == "done":
         return previous
     budget, sac = config["budget"], config["sac"]
     env_kwargs(config)  # a bad name is a clear error before anything is written

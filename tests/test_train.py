@@ -145,3 +145,11 @@ def test_bad_overrides_fail_before_training(tmp_path, override, message):
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode != 0 and message in out, out
     assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_run_directory_never_mixes_two_configs(tmp_path):
+    from lrprl.sac import RunDirConflict
+
+    train(config("env=fetch_reach", "net=mlp"), tmp_path)
+    with pytest.raises(RunDirConflict, match="different config"):
+        train(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path)

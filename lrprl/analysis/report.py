@@ -23,6 +23,19 @@ import numpy as np  # noqa: E402
 from lrprl.analysis import stats  # noqa: E402
 from lrprl.analysis.collect import collect, write_csv  # noqa: E402
 from lrprl.analysis.figures import bars, heatmap_figure  # noqa: E402
+from lrprl.envs import entity_graph  # noqa: E402
+
+
+def _setting_order(setting: str, env: str | None):
+    """standard, then occlusions in entity order, then blockings in joint order (as the paper)."""
+    kind, _, name = setting.partition(":")
+    try:
+        graph = entity_graph(env)
+        names = graph.entities if kind == "occlude" else graph.action_names
+        index = names.index(name) if name in names else len(names)
+    except ValueError:
+        index = 0
+    return ({"standard": 0, "occlude": 1, "block": 2}.get(kind, 3), index, setting)
 
 
 def summarise(rows: list[dict], method: str = "welch") -> dict:
@@ -34,7 +47,7 @@ def summarise(rows: list[dict], method: str = "welch") -> dict:
     standard = [r["final_performance"] for r in by_setting.get("standard", [])]
     std_mean = float(np.mean(standard)) if standard else math.nan
     settings = {}
-    for name, runs in sorted(by_setting.items(), key=lambda kv: (kv[0] != "standard", kv[0])):
+    for name, runs in sorted(by_setting.items(), key=lambda kv: _setting_order(kv[0], rows[0].get("env"))):
         finals = [r["final_performance"] for r in runs]
         m, lo, hi = stats.mean_ci(finals)
         curves = [r["eval_curve"] for r in runs if r.get("eval_curve")]

@@ -2,8 +2,9 @@
 
 * final performance of a run: mean eval return of its last K evaluations (``result.json``);
 * per setting: mean over seeds with a Student-t 95 % confidence interval;
-* normalised performance ``p / p_standard`` (``p_standard / p`` when returns are negative, so 1 is
-  "as good as the standard setting" and smaller is worse either way); drop ``= 1 − normalised``;
+* normalised performance ``1 + (p − p_standard) / |p_standard|`` — ``p / p_standard`` for
+  positive returns, and for negative returns (FetchReach) still 1 = as good as the standard
+  setting, smaller = worse; linear, so confidence intervals map over; drop ``= 1 − normalised``;
 * pairwise significance: Welch's t-test on per-seed final performances (default), or the
   authors' Student's t-test between the seed-averaged evaluation curves (``method="student_curves"``);
 * faithfulness: Spearman's ρ (and Kendall's τ) between LRP importance and performance drop over
@@ -35,10 +36,10 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
 
 
 def normalised(value: float, standard: float) -> float:
-    """Performance relative to the standard setting; 1 = as good, < 1 = worse (any return sign)."""
+    """``1 + (p − p_std) / |p_std|``: 1 = as good as the standard setting, < 1 = worse (any sign)."""
     if standard == 0 or math.isnan(standard) or math.isnan(value):
         return math.nan
-    return value / standard if standard > 0 else standard / value
+    return 1.0 + (value - standard) / abs(standard)
 
 
 def welch_p(a: Sequence[float], b: Sequence[float]) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import hydra
@@ -13,11 +14,28 @@ CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 register()
 
 
+def threads_per_job(hydra_cfg) -> int:
+    """torch threads for one job: what the launcher gives it (joblib: cores // n_jobs;
+    submitit: cpus_per_task), else 0 (torch's default)."""
+    launcher = hydra_cfg.get("launcher") or {}
+    if launcher.get("n_jobs"):
+        n_jobs = int(launcher["n_jobs"])
+        return max(1, (os.cpu_count() or 1) // (n_jobs if n_jobs > 0 else os.cpu_count() or 1))
+    if launcher.get("cpus_per_task"):
+        return int(launcher["cpus_per_task"])
+    return 0
+
+
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
 def main(cfg) -> float:
+    import torch
+
     from lrprl.sac import train  # heavy imports after Hydra has validated the config
 
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    hydra_cfg = HydraConfig.get()
+    if not cfg.torch_threads and hydra_cfg.mode.name == "MULTIRUN" and threads_per_job(hydra_cfg):
+        torch.set_num_threads(threads_per_job(hydra_cfg))
+    run_dir = Path(hydra_cfg.runtime.output_dir)
     result = train(cfg, run_dir)
     print(
         f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"

@@ -1,0 +1,14 @@
+# @package _global_
+# Paper §4.2, FetchReach: MLP-SAC, standard + one occlusion per entity (8) + one blocking per
+# joint (7) = 16 settings x 10 seeds = 160 runs, 1.5M frames each (budget=reduced for a quick look).
+defaults:
+  - override /env: fetch_reach
+  - override /net: mlp
+  - override /budget: paper
+
+sweep_name: fetch_reach_evaluation
+hydra:
+  sweeper:
+    params:
+      seed: range(10)
+      setting: standard,occlude:shoulder_pan,occlude:shoulder_lift,occlude:upperarm_roll,occlude:elbow_flex,occlude:forearm_roll,occlude:wrist_flex,occlude:wrist_roll,occlude:goal,block:shoulder_pan,block:shoulder_lift,block:upperarm_roll,block:elbow_flex,block:forearm_roll,block:wrist_flex,block:wrist_roll

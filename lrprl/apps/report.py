@@ -1,0 +1,33 @@
+"""``lrprl-report``: runs.csv, statistics, faithfulness and the paper's figures. See conf/report.yaml."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+
+from lrprl.apps.train import CONF_DIR
+from lrprl.config import register
+
+register()
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="report")
+def main(cfg) -> None:
+    from lrprl.analysis.report import report
+
+    out = Path(HydraConfig.get().runtime.output_dir)
+    full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name)
+    for tag, section in full.items():
+        settings = section["summary"]["settings"]
+        print(f"{tag}: {len(settings)} settings, {len(section['problems'])} runs failed/missing")
+        for kind, f in section["faithfulness"].items():
+            print(
+                f"  faithfulness ({kind}): Spearman {f['spearman']:.3f} [{f['ci_low']:.3f}, {f['ci_high']:.3f}], n={f['n']}"
+            )
+    print(f"report: {out / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main()

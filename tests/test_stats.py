@@ -1,0 +1,57 @@
+"""The report's statistics against scipy and hand computations on known data."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from lrprl.analysis import stats
+
+
+def test_mean_ci_is_the_student_t_interval():
+    x = [1.0, 2.0, 4.0, 7.0]
+    m, lo, hi = stats.mean_ci(x)
+    half = sps.t.ppf(0.975, 3) * np.std(x, ddof=1) / math.sqrt(4)
+    assert m == pytest.approx(3.5) and lo == pytest.approx(3.5 - half) and hi == pytest.approx(3.5 + half)
+    assert math.isnan(stats.mean_ci([2.0])[1]) and math.isnan(stats.mean_ci([])[0])
+
+
+def test_welch_p_by_hand():
+    a, b = [10.1, 9.8, 10.4, 10.0, 9.9], [8.0, 9.5, 7.1, 8.8]
+    va, vb = np.var(a, ddof=1) / len(a), np.var(b, ddof=1) / len(b)
+    t = (np.mean(a) - np.mean(b)) / math.sqrt(va + vb)
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    assert stats.welch_p(a, b) == pytest.approx(2 * sps.t.sf(abs(t), dof))
+    assert math.isnan(stats.welch_p([1.0], b))
+
+
+def test_student_curves_and_p_matrix():
+    groups = {
+        "standard": {"finals": [1, 2, 3], "curve": [0, 1, 2, 3]},
+        "x": {"finals": [5, 6, 7], "curve": [1, 2, 3, 4, 9]},
+    }
+    p = stats.p_matrix(groups, "student_curves")
+    assert p[0, 1] == pytest.approx(sps.ttest_ind([0, 1, 2, 3], [1, 2, 3, 4]).pvalue) and math.isnan(p[0, 0])
+    w = stats.p_matrix(groups, "welch")
+    assert w[1, 0] == w[0, 1] == pytest.approx(sps.ttest_ind([1, 2, 3], [5, 6, 7], equal_var=False).pvalue)
+    with pytest.raises(ValueError, match="welch"):
+        stats.p_matrix(groups, "anova")
+
+
+def test_normalised_means_one_is_as_good_for_any_sign():
+    assert stats.normalised(50.0, 100.0) == 0.5  # p / p_standard for positive returns
+    assert stats.normalised(-15.0, -10.0) == 0.5  # 50 % more cost: half a standard worse
+    assert stats.normalised(-5.0, -10.0) == 1.5
+    assert math.isnan(stats.normalised(1.0, 0.0))
+
+
+def test_rank_correlation_matches_scipy_and_has_a_bootstrap_interval():
+    imp = [1.0, 0.3, 0.2, 0.25, 0.05, 0.1, 0.4]
+    drop = [0.9, 0.2, 0.25, 0.3, 0.0, 0.05, 0.35]
+    out = stats.rank_correlation(imp, drop, n_resamples=500)
+    assert out["spearman"] == pytest.approx(sps.spearmanr(imp, drop).statistic)
+    assert out["kendall"] == pytest.approx(sps.kendalltau(imp, drop).statistic)
+    assert out["ci_low"] <= out["spearman"] <= out["ci_high"] and out["n"] == 7
+    assert stats.rank_correlation(imp, drop, n_resamples=500) == out  # seeded
+    assert math.isnan(stats.rank_correlation([1, 2], [2, 1])["spearman"])  # too few items

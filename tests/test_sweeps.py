@@ -1,0 +1,115 @@
+"""Real Hydra multiruns through the joblib and submitit-local launchers, failures and re-runs,
+and the report built from them."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from helpers import TINY
+
+from lrprl.logging import read_log
+
+BIN = os.path.dirname(sys.executable)
+SWEEP = [*TINY, "net=mlp", "env=fetch_reach"]
+
+
+def multirun(sweep_dir, *overrides, timeout=600):
+    cmd = [os.path.join(BIN, "lrprl-train"), "-m", *SWEEP, *overrides, f"hydra.sweep.dir={sweep_dir}"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def results(sweep_dir):
+    return {
+        str(p.parent.relative_to(sweep_dir)): json.loads(p.read_text())
+        for p in sweep_dir.rglob("result.json")
+    }
+
+
+def report(sweep_dir, out, *extra):
+    cmd = [os.path.join(BIN, "lrprl-report"), f"sweeps=[{sweep_dir}]", f"out={out}", *extra]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+def test_joblib_sweep_report_and_a_second_launch_that_runs_nothing(tmp_path):
+    sweep = tmp_path / "sweep"
+    first = multirun(
+        sweep, "hydra/launcher=local", "seed=0,1", "setting=standard,occlude:goal,block:elbow_flex"
+    )
+    assert first.returncode == 0, first.stderr[-3000:]
+    done = results(sweep)
+    assert len(done) == 6 and all(r["status"] == "done" for r in done.values())
+    assert "fetch_reach/mlp/occlude-goal/seed1" in done
+    assert done["fetch_reach/mlp/occlude-goal/seed1"]["config"]["setting"] == "occlude:goal"
+    mtimes = {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")}
+
+    second = multirun(
+        sweep, "hydra/launcher=local", "seed=0,1", "setting=standard,occlude:goal,block:elbow_flex"
+    )
+    assert second.returncode == 0
+    assert {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")} == mtimes  # nothing retrained
+    assert results(sweep) == done
+
+    # a job killed after its last checkpoint (no result.json) is resumed, the others skipped
+    killed = sweep / "fetch_reach/mlp/block-lock-elbow_flex/seed0"
+    (killed / "result.json").unlink()
+    third = multirun(
+        sweep, "hydra/launcher=local", "seed=0,1", "setting=standard,occlude:goal,block:elbow_flex"
+    )
+    assert third.returncode == 0
+    assert json.loads((killed / "result.json").read_text())["status"] == "done"
+    assert read_log(killed / "run.mcap").topic("/resume")
+
+    out = tmp_path / "report"
+    rep = report(sweep, out)
+    assert rep.returncode == 0, rep.stderr[-3000:]
+    rows = (out / "runs.csv").read_text().splitlines()
+    assert len(rows) == 7 and rows[0].startswith("run_dir,env,net,setting")
+    md = (out / "report.md").read_text()
+    assert "| standard | 2 |" in md and "occlude:goal" in md and "block:elbow_flex" in md
+    assert (out / "evaluation_fetch_reach_mlp.png").stat().st_size > 10000
+    summary = json.loads((out / "report.json").read_text())["fetch_reach_mlp"]["summary"]
+    assert summary["settings"]["standard"]["normalised"] == pytest.approx(1.0)
+    assert set(summary["tests"]) == {"occlude", "block"}
+
+
+def test_submitit_local_launcher_runs_the_slurm_code_path(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = multirun(
+        sweep, "hydra/launcher=submitit_local_preset", "seed=0,1", "setting=standard,block:wrist_roll"
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    done = results(sweep)
+    assert len(done) == 4 and all(r["status"] == "done" for r in done.values())
+    assert list(sweep.glob(".submitit/*"))  # submitit's own job folders
+
+
+def test_a_failing_job_does_not_stop_the_others_or_the_report(tmp_path):
+    sweep = tmp_path / "sweep"
+    # seed 0's jobs ask for 0 frames per batch (the collector refuses); seed 1's for 1
+    proc = multirun(sweep, "seed=0,1", "setting=standard,occlude:goal", "budget.frames_per_batch=${seed}")
+    assert proc.returncode != 0  # Hydra reports the failure after running every job
+    runs = results(sweep)
+    assert sorted((r["config"]["seed"], r["status"]) for r in runs.values()) == [
+        (0, "failed"),
+        (0, "failed"),
+        (1, "done"),
+        (1, "done"),
+    ]
+    out = tmp_path / "report"
+    rep = report(sweep, out)
+    assert rep.returncode == 0, rep.stderr[-3000:]
+    md = (out / "report.md").read_text()
+    assert "Runs not in the statistics" in md and md.count("**failed**") == 2
+    assert "occlude:goal seed 0: **failed**" in md and "standard seed 0: **failed**" in md
+
+
+def test_a_bad_entity_name_fails_before_any_job_starts(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = multirun(sweep, "seed=0,1", "setting=standard,occlude:tail,block:gripper")
+    assert proc.returncode != 0
+    err = proc.stdout + proc.stderr
+    assert "no job was started" in err and "'tail'" in err and "'gripper'" in err
+    assert "valid: shoulder_pan" in err
+    assert not list(sweep.rglob("result.json")) and not list(sweep.rglob("run.mcap"))
