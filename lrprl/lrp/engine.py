@@ -149,14 +149,14 @@ class LRP:
         """The rule of the Linear layer ``name`` on its recorded input and output."""
         layer = self.policy.get_submodule(name)
         x, z = rec.inputs[name], rec.outputs[name]
-        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance, z=z, track=self.track)
+        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance, z=z, track=self.track, inplace=True)
         return r, _accumulate(absorbed, a)
 
     def _aggregate(self, rec: Recorder, name: str, relevance, absorbed):
         """The proportional rule of the mean aggregation ``name``."""
         agg = self.policy.get_submodule(name)
         r, a = aggregation(
-            agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track
+            agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track, inplace=True
         )
         return r, _accumulate(absorbed, a)
 

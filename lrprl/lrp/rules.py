@@ -37,11 +37,13 @@ def _stabilise(z: torch.Tensor, eps: float) -> torch.Tensor:
     return torch.where(z >= 0, z + eps, z - eps) if eps else z
 
 
-def _divide(r: torch.Tensor, d: torch.Tensor, eps: float) -> torch.Tensor:
+def _divide(r: torch.Tensor, d: torch.Tensor, eps: float, inplace: bool = False) -> torch.Tensor:
     """``r / d``; for ``ε = 0`` with ``0`` where ``d = 0`` (a dead neuron or an empty aggregate
-    passes nothing). For ``ε > 0`` the stabilised ``d`` is never 0."""
+    passes nothing). For ``ε > 0`` the stabilised ``d`` is never 0. ``inplace`` overwrites ``r``
+    (the engine's own intermediate relevances: no new action-wide buffer)."""
     if eps > 0:
-        return r * d.reciprocal()  # the reciprocal is computed once, not per action
+        inv = d.reciprocal()  # computed once, not per action
+        return r.mul_(inv) if inplace else r * inv
     return torch.where(d == 0, torch.zeros((), dtype=r.dtype), r / torch.where(d == 0, torch.ones_like(d), d))
 
 
@@ -66,12 +68,13 @@ class Epsilon:
     epsilon: float = 1e-9
     bias: str = "absorb"
 
-    def linear(self, x, weight, bias, relevance, z=None, track: bool = True):
+    def linear(self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False):
         """``(R_in, absorbed)``; ``z`` (the layer's output) is recomputed if not given; with
-        ``track=False`` and absorbed biases the bias shares are not computed (returns None)."""
+        ``track=False`` and absorbed biases the bias shares are not computed (returns None);
+        ``inplace`` may overwrite ``relevance``."""
         z = torch.nn.functional.linear(x, weight, bias) if z is None else z
         d = _stabilise(z, self.epsilon)
-        s = _divide(relevance, d, self.epsilon)
+        s = _divide(relevance, d, self.epsilon, inplace)
         r_in = (s @ weight).mul_(x)
         if not track and self.bias == "absorb":
             return r_in, None
@@ -94,7 +97,7 @@ class AlphaBeta:
         if abs(self.alpha - self.beta - 1.0) > 1e-9:
             raise ValueError(f"αβ-rule needs alpha - beta = 1 (got alpha={self.alpha}, beta={self.beta})")
 
-    def linear(self, x, weight, bias, relevance, z=None, track: bool = True):
+    def linear(self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False):
         xp, xn = x.clamp(min=0), x.clamp(max=0)
         wp, wn = weight.clamp(min=0), weight.clamp(max=0)
         b = torch.zeros(weight.shape[0], dtype=x.dtype) if bias is None else bias
@@ -116,7 +119,7 @@ def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as i
     return AlphaBeta(1.0, 0.0, bias=bias)
 
 
-def aggregation(agg, x, relevance, epsilon: float = 1e-9, y=None, track: bool = True):
+def aggregation(agg, x, relevance, epsilon: float = 1e-9, y=None, track: bool = True, inplace: bool = False):
     """Mean aggregation ``y = A x`` over the entity axis: ``x [*B, K, F]``, ``R [h, *B, I, F]``.
 
     ``R_k = A[seg_k, k] x_k · R_seg_k / (y_seg_k + ε·sign)``: each item has one segment, so the
@@ -125,9 +128,12 @@ def aggregation(agg, x, relevance, epsilon: float = 1e-9, y=None, track: bool = 
     """
     y = torch.matmul(agg.weight.to(x.dtype), x) if y is None else y
     d = _stabilise(y, epsilon)
-    s = _divide(relevance, d, epsilon)
+    s = _divide(relevance, d, epsilon, inplace)
     scale = x * agg.share.to(x.dtype).unsqueeze(-1)  # A[seg_k, k] x_k, not action-wide
-    r_in = s.index_select(-2, agg.segment).mul_(scale)
+    if s.shape[-2] == 1:  # a global mean: broadcast instead of gathering
+        r_in = s * scale
+    else:
+        r_in = s.index_select(-2, agg.segment).mul_(scale)
     return r_in, (s * (d - y)).sum((-1, -2)) if track else None
 
 
