@@ -20,6 +20,8 @@ from functools import cache
 import gymnasium as gym
 import numpy as np
 
+from lrprl.envs.fetch_reach_joint import ARM_JOINTS
+
 
 @dataclass(frozen=True)
 class Entity:
@@ -50,18 +52,7 @@ WALKER2D = RobotSpec(
 FETCH_REACH = RobotSpec(
     name="fetch_reach",
     env_id="lrprl/FetchReachJoint-v0",
-    entities=tuple(
-        Entity(n, f"robot0:{n}_link")
-        for n in (
-            "shoulder_pan",
-            "shoulder_lift",
-            "upperarm_roll",
-            "elbow_flex",
-            "forearm_roll",
-            "wrist_flex",
-            "wrist_roll",
-        )
-    ),
+    entities=tuple(Entity(n, f"robot0:{n}_link") for n in ARM_JOINTS),
     goal=True,
 )
 
@@ -245,8 +236,6 @@ def _nv(model, j) -> int:
 @cache
 def entity_graph(name: str) -> EntityGraph:
     """The resolved entity graph of a robot (builds its env once to read the model)."""
-    import lrprl.envs.fetch_reach_joint  # noqa: F401  (registers lrprl/FetchReachJoint-v0)
-
     robot = robot_spec(name)
     env = gym.make(robot.env_id)
     try:
