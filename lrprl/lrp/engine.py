@@ -156,7 +156,13 @@ class LRP:
         """The proportional rule of the mean aggregation ``name``."""
         agg = self.policy.get_submodule(name)
         r, a = aggregation(
-            agg, rec.inputs[name], relevance, self.epsilon, y=rec.outputs[name], track=self.track, inplace=True
+            agg,
+            rec.inputs[name],
+            relevance,
+            self.epsilon,
+            y=rec.outputs[name],
+            track=self.track,
+            inplace=True,
         )
         return r, _accumulate(absorbed, a)
 
