@@ -129,7 +129,9 @@ class LRP:
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
         relevance = seed_relevance(loc)
-        absorbed = torch.zeros(relevance.shape[:-1], dtype=loc.dtype) if self.track else None
+        absorbed = (
+            torch.zeros(relevance.shape[:-1], dtype=loc.dtype, device=loc.device) if self.track else None
+        )
         if isinstance(policy, GNPolicy):
             r_inputs, absorbed = self._gn(policy, rec, relevance, absorbed)
         else:

@@ -100,7 +100,7 @@ class AlphaBeta:
     def linear(self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False):
         xp, xn = x.clamp(min=0), x.clamp(max=0)
         wp, wn = weight.clamp(min=0), weight.clamp(max=0)
-        b = torch.zeros(weight.shape[0], dtype=x.dtype) if bias is None else bias
+        b = torch.zeros(weight.shape[0], dtype=x.dtype, device=x.device) if bias is None else bias
         F = torch.nn.functional.linear
         zp = F(xp, wp) + F(xn, wn)  # Σ_i z_ij⁺
         zn = F(xp, wn) + F(xn, wp)  # Σ_i z_ij⁻
