@@ -257,7 +257,7 @@ def train(cfg, run_dir) -> dict:
         env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
         restored = checkpoint.restore(run_dir / CHECKPOINTS, buffer)
         if restored is not None:
-            folder, state, skipped = restored
+            _, state, skipped = restored
             loss.load_state_dict(state["loss"])
             optimizer.load_state_dict(state["optimizer"])
             torch.set_rng_state(state["torch_rng"])
@@ -299,17 +299,7 @@ def train(cfg, run_dir) -> dict:
                     for _ in range(max(1, round(batch.numel() * sac["utd"]))):
                         out = update(loss, target, optimizer, buffer.sample().to(device))
                         progress["updates"] += 1
-                    logger.log_metrics(
-                        {
-                            "train/loss_actor": out["loss_actor"].item(),
-                            "train/loss_qvalue": out["loss_qvalue"].item(),
-                            "train/loss_alpha": out["loss_alpha"].item(),
-                            "train/alpha": out["alpha"].item(),
-                            "train/entropy": out["entropy"].item(),
-                            "train/updates": progress["updates"],
-                        },
-                        frames,
-                    )
+                    logger.log_metrics(_train_metrics(out, progress["updates"]), frames)
                 if budget["eval_every"] > 0 and (
                     _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]
                 ):
@@ -333,7 +323,7 @@ def train(cfg, run_dir) -> dict:
                 bar.update(frames - before)
                 progress["frames"] = frames
                 if _crossed(before, frames, budget["checkpoint_every"]) or frames >= budget["total_frames"]:
-                    writer.flush()
+                    writer.flush()  # everything logged so far survives with the checkpoint
                     state = {
                         "loss": loss.state_dict(),
                         "optimizer": optimizer.state_dict(),
@@ -357,6 +347,12 @@ def train(cfg, run_dir) -> dict:
             writer.close()
         _write_result(run_dir, result)
     return result
+
+
+def _train_metrics(out: TensorDictBase, updates: int) -> dict:
+    """The ``/train`` message: the last update's losses, temperature and policy entropy."""
+    keys = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+    return {**{f"train/{k}": out[k].item() for k in keys}, "train/updates": updates}
 
 
 def _crossed(before: int, after: int, every: int) -> bool:
