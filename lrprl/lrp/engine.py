@@ -1,7 +1,7 @@
 """The LRP engine: relevance of every action element to every input feature, batched.
 
-``explain(actor, td, rule)`` runs the policy once on a batch of states (hooks record each
-layer's input), seeds the relevance at the mean head before the tanh, ``r^(i) = μ ⊙ e_i``
+``LRP(actor, graph, rule)(td)`` runs the policy once on a batch of states (hooks record each
+layer's input and output), seeds the relevance at the mean head before the tanh, ``r^(i) = μ ⊙ e_i``
 (paper eq. 6) for all h actions at once, and propagates it layer by layer with the rules of
 :mod:`lrprl.lrp.rules` (paper eq. 7):
 
