@@ -70,5 +70,5 @@ bench-sb3: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(SB3) outputs runs .pytest_cache .ruff_cache *.egg-info
-	find multirun -mindepth 1 ! -name README.md -exec rm -rf {} +
+	find multirun -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
