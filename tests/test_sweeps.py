@@ -113,3 +113,16 @@ def test_a_bad_entity_name_fails_before_any_job_starts(tmp_path):
     assert "no job was started" in err and "'tail'" in err and "'gripper'" in err
     assert "valid: shoulder_pan" in err
     assert not list(sweep.rglob("result.json")) and not list(sweep.rglob("run.mcap"))
+
+
+def test_torch_threads_per_job_follow_the_launcher(monkeypatch):
+    from omegaconf import OmegaConf
+
+    from lrprl.apps.train import threads_per_job
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert threads_per_job(OmegaConf.create({"launcher": {"n_jobs": 2}})) == 4
+    assert threads_per_job(OmegaConf.create({"launcher": {"n_jobs": 16}})) == 1
+    assert threads_per_job(OmegaConf.create({"launcher": {"n_jobs": -1}})) == 1  # joblib: all cores
+    assert threads_per_job(OmegaConf.create({"launcher": {"cpus_per_task": 3}})) == 3
+    assert threads_per_job(OmegaConf.create({"launcher": {}})) == 0
