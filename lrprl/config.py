@@ -151,12 +151,24 @@ def explain_dir(out, runs) -> str:
     raise ValueError("lrprl-explain needs runs=[DIR,...] (run or sweep directories)")
 
 
+def parse_setting(setting: str) -> tuple[str, list[str]]:
+    """``standard`` | ``occlude:<entity>[+<entity>…]`` | ``block:<joint>[+…]`` → (kind, names)."""
+    if setting in ("standard", "none"):
+        return "none", []
+    kind, _, names = setting.partition(":")
+    if kind not in ("occlude", "block") or not names:
+        raise ValueError(
+            f"bad setting {setting!r}; use standard, occlude:<entity>[+<entity>] or block:<joint>[+<joint>]"
+        )
+    return kind, names.split("+")
+
+
 def ablation_tag(kind, entities, joints, mode, setting="") -> str:
     """A run-directory name for an ablation: ``none``, ``occlude-torso``, ``block-lock-foot+leg``."""
     kind = getattr(kind, "name", kind)
-    if setting and setting not in ("standard", "none"):
-        kind, _, names = str(setting).partition(":")
-        entities = joints = names.split("+")
+    if setting:
+        kind, names = parse_setting(str(setting))
+        entities = joints = names
     if kind == "occlude":
         return "occlude-" + "+".join(entities)
     if kind == "block":

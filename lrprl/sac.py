@@ -30,6 +30,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm import tqdm
 
 from lrprl import checkpoint
+from lrprl.config import parse_setting
 from lrprl.envs import make_env, validate
 from lrprl.logging import MCAPLogger, McapWriter, read_log, write_log
 from lrprl.lrp import LRP
@@ -61,18 +62,6 @@ def config_hash(config: dict) -> str:
     """sha256 of the config minus fields that do not change the result (progress bar)."""
     relevant = {k: v for k, v in config.items() if k not in ("progress",)}
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def parse_setting(setting: str) -> tuple[str, list[str]]:
-    """``standard`` | ``occlude:<entity>[+<entity>…]`` | ``block:<joint>[+…]`` → (kind, names)."""
-    if setting in ("standard", "none"):
-        return "none", []
-    kind, _, names = setting.partition(":")
-    if kind not in ("occlude", "block") or not names:
-        raise ValueError(
-            f"bad setting {setting!r}; use standard, occlude:<entity>[+<entity>] or block:<joint>[+<joint>]"
-        )
-    return kind, names.split("+")
 
 
 def setting_of(config: dict) -> str:
