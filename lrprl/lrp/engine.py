@@ -101,13 +101,15 @@ class LRP:
         self.chunk_size = chunk_size
 
     @torch.no_grad()
-    def __call__(self, td: TensorDictBase, dtype: torch.dtype | None = None) -> Explanation:
-        """Explain every state of ``td`` (any batch shape); processed ``chunk_size`` states at a time."""
+    def __call__(self, td: TensorDictBase) -> Explanation:
+        """Explain every state of ``td`` (any batch shape); processed ``chunk_size`` states at a time.
+
+        Relevance is computed in the policy's dtype (``policy.double()`` for float64)."""
         flat = td.reshape(-1)
         n = flat.shape[0]
         if n <= self.chunk_size:
-            return self._explain(flat, dtype)._reshape(td.batch_size)
-        parts = [self._explain(flat[i : i + self.chunk_size], dtype) for i in range(0, n, self.chunk_size)]
+            return self._explain(flat)._reshape(td.batch_size)
+        parts = [self._explain(flat[i : i + self.chunk_size]) for i in range(0, n, self.chunk_size)]
         return Explanation(
             inputs={k: torch.cat([p.inputs[k] for p in parts], 1) for k in parts[0].inputs},
             entities=torch.cat([p.entities for p in parts], 0),
@@ -116,16 +118,13 @@ class LRP:
             absorbed=None if parts[0].absorbed is None else torch.cat([p.absorbed for p in parts], 0),
         )._reshape(td.batch_size)
 
-    def _explain(self, td: TensorDictBase, dtype) -> Explanation:
+    def _explain(self, td: TensorDictBase) -> Explanation:
         policy = self.policy
         if isinstance(policy, GNPolicy):
             keys = {"edges": ("graph", "edges"), "nodes": ("graph", "nodes"), "globals": ("graph", "globals")}
         else:
             keys = {"observation": "observation"}
         inputs = [td.get(k) for k in keys.values()]
-        if dtype is not None:
-            policy = _cast(policy, dtype)
-            inputs = [x.to(dtype) for x in inputs]
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
         relevance = seed_relevance(loc)
@@ -233,9 +232,3 @@ def _accumulate(absorbed, a):
 
 def _split(r, sizes):
     return torch.split(r, sizes, dim=-1)
-
-
-def _cast(module: nn.Module, dtype):
-    import copy
-
-    return copy.deepcopy(module).to(dtype)
