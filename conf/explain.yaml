@@ -8,6 +8,7 @@ defaults:
 runs: []
 episodes: 20
 sign: signed          # signed (authors) | abs
+seed_at: mean         # relevance starts at the mean μ (authors) | action: tanh(μ), the executed action
 log_to_runs: true
 training: true
 out: null

@@ -24,7 +24,8 @@ class AblationKind(Enum):
 
 
 class BlockMode(Enum):
-    lock = "lock"
+    lock = "lock"  # locked at the reset angle
+    lock_at_zero = "lock_at_zero"  # locked at q = 0 (the authors' code)
     zero_torque = "zero_torque"
 
 
@@ -33,6 +34,7 @@ class EnvConfig:
     name: str = "fetch_reach"  # walker2d | fetch_reach (or their gymnasium ids)
     max_episode_steps: int | None = None  # None: the env's own limit (Walker2d 1000, FetchReach 50)
     gravity_compensation: bool = False  # fetch_reach only
+    include_rootx: bool = False  # walker2d only: observe the absolute x position (the authors' 18 dims)
 
 
 @dataclass
@@ -100,6 +102,11 @@ class Sign(Enum):
     abs = "abs"
 
 
+class SeedAt(Enum):
+    mean = "mean"  # the pre-tanh mean μ (the authors' code)
+    action = "action"  # the executed action tanh(μ) (Algorithm 1's a_t)
+
+
 @dataclass
 class RuleConfig:
     name: RuleName = RuleName.epsilon
@@ -115,6 +122,7 @@ class ExplainConfig:
     episodes: int = 20  # per run (paper: 10 seeds × 20 episodes)
     rule: RuleConfig = field(default_factory=RuleConfig)
     sign: Sign = Sign.signed
+    seed_at: SeedAt = SeedAt.mean  # where relevance starts: mean | action
     out: str | None = None  # default: <the single run or sweep>/explain
     log_to_runs: bool = True  # add the result to each run's run.mcap (/relevance)
     training: bool = True  # also plot importance over training from /relevance logged while training

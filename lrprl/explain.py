@@ -61,12 +61,13 @@ def load_policy(run_dir: Path, device="cpu"):
     return actor, config, int(ckpt.name)
 
 
-def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed"):
+def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
     """Algorithm 1 on one run: ``(R [h, C], info)``."""
     actor, config, frames = load_policy(run_dir)
     env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
     states = rollout_states(env, actor, episodes)
-    r = average(LRP(actor, env.entity_graph, rule, track_absorbed=False)(states).entities, sign)
+    lrp = LRP(actor, env.entity_graph, rule, track_absorbed=False, seed_at=seed_at)
+    r = average(lrp(states).entities, sign)
     graph = env.entity_graph
     info = {
         "run_dir": str(run_dir),
@@ -93,7 +94,13 @@ def log_relevance(run_dir: Path, message: dict) -> None:
 
 
 def explain(
-    runs, out: Path, episodes: int = 20, rule=None, sign: str = "signed", log_to_runs: bool = True
+    runs,
+    out: Path,
+    episodes: int = 20,
+    rule=None,
+    sign: str = "signed",
+    log_to_runs: bool = True,
+    seed_at: str = "mean",
 ) -> dict:
     """Explain every run found under ``runs``; write relevance.json/.npz and the figures in ``out``."""
     rule = rule or make_rule("epsilon")
@@ -108,7 +115,7 @@ def explain(
             )
             continue
         try:
-            r, info = explain_run(run_dir, episodes, rule, sign)
+            r, info = explain_run(run_dir, episodes, rule, sign, seed_at)
         except (ValueError, checkpoint.CheckpointError) as e:
             skipped.append({"run_dir": str(run_dir), "reason": str(e)})
             continue
@@ -144,6 +151,7 @@ def explain(
         "net": infos[0]["net"],
         "rule": {k: v for k, v in vars(rule).items()} | {"name": type(rule).__name__},
         "sign": sign,
+        "seed_at": seed_at,
         "episodes": episodes,
         "actions": actions,
         "entities": entities,

@@ -101,8 +101,9 @@ def env_kwargs(config: dict) -> dict:
         block_mode=ablation["mode"],
         max_episode_steps=env["max_episode_steps"],
         gravity_compensation=env["gravity_compensation"],
+        include_rootx=env["include_rootx"],
     )
-    validate(kwargs["env"], kwargs["obs"], occlude, block, kwargs["block_mode"])
+    validate(kwargs["env"], kwargs["obs"], occlude, block, kwargs["block_mode"], kwargs["include_rootx"])
     return kwargs
 
 

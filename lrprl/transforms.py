@@ -120,20 +120,27 @@ class ZeroTorque(Transform):
         return action
 
 
-LOCK_HALF_WIDTH = 1e-4  # the authors' locked range: qpos0 ± 1e-4
+LOCK_HALF_WIDTH = 1e-4  # the authors' locked range: q0 ± 1e-4
 
 
-def lock_joints(model: mujoco.MjModel, joint_ids: Sequence[int], half_width: float = LOCK_HALF_WIDTH):
-    """Blocking by locking: limit each joint to ``[q0 - w, q0 + w]`` in the MuJoCo model (in place).
+def lock_joints(
+    model: mujoco.MjModel,
+    joint_ids: Sequence[int],
+    centers: Sequence[float] | None = None,
+    half_width: float = LOCK_HALF_WIDTH,
+):
+    """Blocking by locking: limit each joint to ``[c - w, c + w]`` in the MuJoCo model (in place).
 
-    ``q0`` is the joint's reference position ``qpos0``. The actuator is kept, so the policy still
-    spends torque on a joint that cannot move — the paper's "broken joint". MuJoCo limits are soft;
-    the limit's ``solref``/``solimp`` are made stiff so the joint holds under full torque.
+    ``c`` is the joint's angle in ``centers`` (the env's reset pose: the joint breaks where it
+    stands), else its reference position ``qpos0`` (0 for a hinge: the authors' lock). The
+    actuator is kept, so the policy still spends torque on a joint that cannot move — the paper's
+    "broken joint". MuJoCo limits are soft; the limit's ``solref``/``solimp`` are made stiff so the
+    joint holds under full torque.
     """
-    for j in joint_ids:
-        q0 = model.qpos0[model.jnt_qposadr[j]]
+    for k, j in enumerate(joint_ids):
+        c = model.qpos0[model.jnt_qposadr[j]] if centers is None else centers[k]
         model.jnt_limited[j] = 1
-        model.jnt_range[j] = np.array([q0 - half_width, q0 + half_width])
+        model.jnt_range[j] = np.array([c - half_width, c + half_width])
         # a stiff limit (the fastest stable time constant, 2 timesteps) so a locked joint holds
         model.jnt_solref[j] = np.array([2 * model.opt.timestep, 1.0])
         model.jnt_solimp[j, :3] = np.array([0.99, 0.999, 0.001])

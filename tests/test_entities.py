@@ -88,3 +88,18 @@ def test_stock_fetch_reach_constructs_on_the_pinned_mujoco():
     obs, _ = env.reset(seed=0)
     assert obs["observation"].shape == (10,)
     env.close()
+
+
+def test_walker_with_rootx_observes_the_authors_18_dims():
+    g = entity_graph("walker2d", include_rootx=True)
+    assert g.obs_dim == 18 and g.obs_indices["torso"] == (0, 1, 2, 9, 10, 11)  # x, z, θ, ẋ, ż, θ̇
+    assert g.edge_dim == 6 and g.obs_indices["thigh"] == (3, 12)
+    env = make_env("walker2d", obs="graph", include_rootx=True, seed=0)
+    td = env.rollout(10)
+    model = env.base_env._env.unwrapped
+    assert td["graph", "edges"].shape == (10, 7, 6)
+    # the torso edge's first feature is the absolute forward position, the env's qpos[0]
+    assert td["next", "graph", "edges"][-1, 0, 0].item() == pytest.approx(model.data.qpos[0], abs=1e-6)
+    assert entity_graph("walker2d").obs_dim == 17  # the default is unchanged
+    with pytest.raises(ValueError, match="include_rootx applies to walker2d only"):
+        make_env("fetch_reach", include_rootx=True)

@@ -126,7 +126,7 @@ def test_lrp0_equals_gradient_times_input_for_relu_nets(robot, net):
         grads = torch.autograd.grad(loc[..., i].sum(), inputs, retain_graph=True, allow_unused=True)
         for name, x, g in zip(ex.inputs, inputs, grads):
             expected = x * g if g is not None else torch.zeros_like(x)
-            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=1e-7, atol=1e-10)
+            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=1e-12, atol=1e-13)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -189,3 +189,52 @@ def test_chunked_explanations_equal_one_pass():
     torch.testing.assert_close(whole.entities, chunked.entities)
     torch.testing.assert_close(whole.absorbed, chunked.absorbed)
     torch.testing.assert_close(whole.inputs["globals"], chunked.inputs["globals"])
+
+
+def test_mean_aggregation_is_exact_in_float64():
+    from lrprl.nets.gn import MeanAggregation
+
+    agg = MeanAggregation(7).double()
+    assert agg.weight[0, 0].item() == 1 / 7 and agg.share.dtype == torch.float64
+    x = torch.randn(3, 7, 4, dtype=torch.float64)
+    torch.testing.assert_close(agg(x).squeeze(-2), x.mean(-2), rtol=1e-15, atol=1e-15)
+    ragged = MeanAggregation(5, 3, [0, 0, 2, 2, 2]).double()
+    assert ragged.weight[2, 2].item() == 1 / 3 and ragged.weight[1].abs().sum() == 0
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("net", ["gn", "mlp"])
+def test_spread_biases_conserve_relevance_exactly_even_at_reset_states(robot, net):
+    """Reset states have many exact zeros (velocities, dead units): spreading by the structural
+    mask (padding, means of nothing), not by ``x != 0``, leaves nothing absorbed."""
+    env = make_env(robot, "graph" if net == "gn" else "flat", seed=0)
+    resets = torch.stack([env.reset() for _ in range(8)])
+    for td in (resets, states(robot, net).exclude("next")):
+        td = td.apply(lambda x: x.double() if x.is_floating_point() else x)
+        ex = LRP(policy(robot, net), entity_graph(robot), Epsilon(1e-12, bias="spread"))(td)
+        scale = ex.output.abs().max()
+        assert (ex.entities.sum(-1) - ex.output).abs().max() < 1e-12 * scale
+        assert ex.absorbed.abs().max() < 1e-12 * scale
+        pad = torch.as_tensor(entity_graph(robot).edge_index < 0)
+        if net == "gn" and pad.any():  # the edge padding (Walker2d's joints) still gets nothing
+            assert ex.inputs["edges"][..., pad].abs().max() == 0
+
+
+@pytest.mark.parametrize("track", [True, False])
+def test_an_empty_batch_gives_empty_results(track):
+    td = states("fetch_reach", "gn")[:0]
+    ex = LRP(policy("fetch_reach", "gn"), entity_graph("fetch_reach"), track_absorbed=track)(td)
+    assert ex.entities.shape == (0, 7, 8) and ex.output.shape == (0, 7)
+    assert (ex.absorbed is None) != track and (not track or ex.absorbed.shape == (0, 7))
+
+
+def test_relevance_can_start_at_the_executed_action():
+    p, td = policy("walker2d", "gn"), states("walker2d", "gn")
+    at_mean = LRP(p, entity_graph("walker2d"))(td)
+    at_action = LRP(p, entity_graph("walker2d"), seed_at="action")(td)
+    torch.testing.assert_close(at_action.output, torch.tanh(at_mean.output))
+    # ε-LRP is linear in the seed: each action's relevance scales by tanh(μ)/μ
+    ratio = (at_action.output / at_mean.output).unsqueeze(-1)
+    torch.testing.assert_close(at_action.entities, at_mean.entities * ratio)
+    with pytest.raises(ValueError, match="mean, action"):
+        LRP(p, entity_graph("walker2d"), seed_at="tanh")

@@ -1,4 +1,4 @@
-# ablation=block ablation.joints=[foot] ablation.mode=lock|zero_torque
+# ablation=block ablation.joints=[foot] ablation.mode=lock|lock_at_zero|zero_torque
 kind: block
 joints: []     # required: the joints to block
 mode: lock

@@ -233,12 +233,36 @@ def _nv(model, j) -> int:
     return {0: 6, 1: 3}.get(int(model.jnt_type[j]), 1)
 
 
-@cache
-def entity_graph(name: str) -> EntityGraph:
-    """The resolved entity graph of a robot (builds its env once to read the model)."""
+def make_gym(
+    name: str,
+    include_rootx: bool = False,
+    gravity_compensation: bool = False,
+    max_episode_steps: int | None = None,
+) -> gym.Env:
+    """The gymnasium env of a robot with its options checked (one place for both robots).
+
+    ``include_rootx`` (walker2d): observe the absolute forward position too, via gymnasium's
+    ``exclude_current_positions_from_observation=False`` (the authors' 18-dim observation).
+    ``gravity_compensation`` (fetch_reach): MuJoCo ``gravcomp`` on the arm.
+    """
     robot = robot_spec(name)
-    env = gym.make(robot.env_id)
+    kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
+    if include_rootx:
+        if robot.name != "walker2d":
+            raise ValueError("include_rootx applies to walker2d only")
+        kwargs["exclude_current_positions_from_observation"] = False
+    if robot.name == "fetch_reach":
+        kwargs["gravity_compensation"] = gravity_compensation
+    elif gravity_compensation:
+        raise ValueError("gravity_compensation applies to fetch_reach only")
+    return gym.make(robot.env_id, **kwargs)
+
+
+@cache
+def entity_graph(name: str, include_rootx: bool = False) -> EntityGraph:
+    """The resolved entity graph of a robot (builds its env once to read the model)."""
+    env = make_gym(name, include_rootx=include_rootx)
     try:
-        return resolve(robot, env)
+        return resolve(robot_spec(name), env)
     finally:
         env.close()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import gymnasium as gym
 import torch
 from torchrl.data import Unbounded
 from torchrl.envs import (
@@ -18,11 +17,11 @@ from torchrl.envs import (
 )
 
 from lrprl.envs import fetch_reach_joint  # noqa: F401  (registers lrprl/FetchReachJoint-v0)
-from lrprl.envs.entities import EntityGraph, entity_graph, robot_spec
+from lrprl.envs.entities import EntityGraph, entity_graph, make_gym, robot_spec
 from lrprl.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
 
 OBS_KINDS = ("flat", "graph")
-BLOCK_MODES = ("lock", "zero_torque")
+BLOCK_MODES = ("lock", "lock_at_zero", "zero_torque")
 
 
 def validate(
@@ -31,9 +30,10 @@ def validate(
     occlude: Sequence[str] = (),
     block: Sequence[str] = (),
     block_mode: str = "lock",
+    include_rootx: bool = False,
 ) -> tuple[EntityGraph, tuple[str, ...], tuple[str, ...]]:
     """Check every name before anything runs; raise ``ValueError`` listing the valid ones."""
-    graph = entity_graph(robot_spec(env).name)
+    graph = entity_graph(robot_spec(env).name, include_rootx)
     if obs not in OBS_KINDS:
         raise ValueError(f"unknown observation kind {obs!r}; valid: {', '.join(OBS_KINDS)}")
     if block_mode not in BLOCK_MODES:
@@ -51,6 +51,7 @@ def make_env(
     device: str | torch.device = "cpu",
     max_episode_steps: int | None = None,
     gravity_compensation: bool = False,
+    include_rootx: bool = False,
 ) -> TransformedEnv:
     """Build the TorchRL env for ``env`` (``walker2d``/``fetch_reach`` or a gymnasium id).
 
@@ -58,25 +59,27 @@ def make_env(
         obs: ``flat`` (``"observation"``) or ``graph`` (adds the ``"graph"`` keys, see :class:`ToGraph`).
         occlude: entities whose dims are removed from the observation.
         block: joints (action elements, by entity name) that are blocked.
-        block_mode: ``lock`` (range locked in the model, the authors' broken joint) or
-            ``zero_torque`` (their action element is sent as 0).
+        block_mode: ``lock`` (range locked in the model at the joint's reset angle: broken where
+            it stands), ``lock_at_zero`` (locked at 0, as the authors' code; on the tucked Fetch arm
+            the limit snaps the joint to 0 within a few steps) or ``zero_torque`` (their action
+            element is sent as 0).
         max_episode_steps: override the gymnasium time limit (e.g. the authors' 200-step Walker).
         gravity_compensation: FetchReachJoint only; MuJoCo ``gravcomp`` on the arm bodies.
+        include_rootx: Walker2d only; the torso also observes the absolute forward position
+            (the authors' 18-dim observation; torso edge ``[x, z, θ, ẋ, ż, θ̇]``).
 
     The returned env carries ``env.entity_graph``: the (possibly occluded) graph it observes.
     """
-    graph, occlude, block = validate(env, obs, occlude, block, block_mode)
+    graph, occlude, block = validate(env, obs, occlude, block, block_mode, include_rootx)
     robot = robot_spec(env)
-    kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
-    if robot.name == "fetch_reach":
-        kwargs["gravity_compensation"] = gravity_compensation
-    elif gravity_compensation:
-        raise ValueError("gravity_compensation applies to fetch_reach only")
-    gym_env = gym.make(robot.env_id, **kwargs)
+    gym_env = make_gym(robot.name, include_rootx, gravity_compensation, max_episode_steps)
     actions = [graph.action_names.index(j) for j in block]
-    if block and block_mode == "lock":
+    if block and block_mode in ("lock", "lock_at_zero"):
         model = gym_env.unwrapped.model
-        lock_joints(model, [int(model.actuator_trnid[a, 0]) for a in actions])
+        joints = [int(model.actuator_trnid[a, 0]) for a in actions]
+        reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
+        centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
+        lock_joints(model, joints, centers)
     base = GymWrapper(gym_env, device=device)
     if robot.goal:
         base.set_info_dict_reader(

@@ -11,8 +11,9 @@ gymnasium-robotics assets with :class:`mujoco.MjSpec`:
 * optional gravity compensation of the arm and everything it carries (``gravity_compensation=True``; default off, as
   the authors).
 
-Task: 20 substeps of 0.002 s per step, 50 steps per episode (``TimeLimit``), the goal is the
-initial grip position + U(-0.15, 0.15)^3, reward ``r = -‖p_grip - g‖``, ``info["is_success"] = d < 0.05``.
+Task: every episode starts at the authors' tucked arm pose :data:`INITIAL_QPOS` with zero
+velocities; 20 substeps of 0.002 s per step, 50 steps per episode (``TimeLimit``), the goal is the
+grip position at that pose + U(-0.15, 0.15)^3 (over the table), reward ``r = -‖p_grip - g‖``, ``info["is_success"] = d < 0.05``.
 Observation (17): ``[q_j, q̇_j]`` for each arm joint in chain order, then the goal (3).
 """
 
@@ -36,6 +37,19 @@ ARM_JOINTS = (
     "wrist_roll",
 )
 """The 7 actuated arm joints, base to end-effector; MuJoCo names are ``robot0:<name>_joint``."""
+
+INITIAL_QPOS = {
+    "shoulder_pan": 0.009675803961848417,
+    "shoulder_lift": -0.8282310869438312,
+    "upperarm_roll": -0.0030562595712368703,
+    "elbow_flex": 1.4439797539850172,
+    "forearm_roll": 0.0025342393749823184,
+    "wrist_flex": 0.9550999960912975,
+    "wrist_roll": 0.005960935925724559,
+}
+"""The start pose of every episode (rad): the stock Fetch "tucked" arm over the table, as the
+authors set it (``initial_qpos`` in MehranTaghian/SAC_GCN,
+``CustomGymEnvs/changed_envs/FetchReach_v2/fetch/reach.py``). The grip starts at ≈ (1.342, 0.749, 0.535)."""
 
 BASE_OFFSET = (0.405, 0.48, 0.0)  # the stock task's initial robot0:slide0..2
 GEAR, CTRL_LIMIT = 100.0, 0.5
@@ -103,6 +117,9 @@ class FetchReachJointEnv(gym.Env):
         self.qpos_adr = self.model.jnt_qposadr[self.joint_ids]
         self.qvel_adr = self.model.jnt_dofadr[self.joint_ids]
         self.grip_site = self.model.site("robot0:grip").id
+        # the reset pose as a full qpos vector (the name gymnasium's MujocoEnv uses; blocking locks here)
+        self.init_qpos = self.model.qpos0.copy()
+        self.init_qpos[self.qpos_adr] = [INITIAL_QPOS[j] for j in ARM_JOINTS]
         self.goal = np.zeros(3)
         n = len(ARM_JOINTS)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2 * n + 3,), np.float64)
@@ -131,7 +148,8 @@ class FetchReachJointEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_resetData(self.model, self.data)  # zero velocities, controls and warm-start
+        self.data.qpos[:] = self.init_qpos
         mujoco.mj_forward(self.model, self.data)
         self.goal = self.grip_position + self.np_random.uniform(-GOAL_RANGE, GOAL_RANGE, 3)
         return self._obs(), self._info()

@@ -2,7 +2,9 @@
 
 ``LRP(actor, graph, rule)(td)`` runs the policy once on a batch of states (hooks record each
 layer's input and output), seeds the relevance at the mean head before the tanh, ``r^(i) = μ ⊙ e_i``
-(paper eq. 6) for all h actions at once, and propagates it layer by layer with the rules of
+(paper eq. 6; ``seed_at="mean"``, as the authors' code) or at the executed action
+``r^(i) = tanh(μ) ⊙ e_i`` (``seed_at="action"``, Algorithm 1's ``a_t``; the tanh is elementwise,
+so it passes relevance) for all h actions at once, and propagates it layer by layer with the rules of
 :mod:`lrprl.lrp.rules` (paper eq. 7):
 
 GN policy (reverse of :class:`~lrprl.nets.gn.GraphNetwork`)::
@@ -18,7 +20,7 @@ GN policy (reverse of :class:`~lrprl.nets.gn.GraphNetwork`)::
 MLP policy: the Linear layers in reverse, relevance seeded on the ``loc`` half of the output.
 
 Input relevance is then summed per entity: an edge's features (and its padding, which gets
-none since ``x = 0``) belong to that link's entity, the globals to the goal; for the MLP each
+none: ``x = 0``, and ``bias="spread"`` skips it) belong to that link's entity, the globals to the goal; for the MLP each
 observation dim belongs to its entity.
 """
 
@@ -36,6 +38,8 @@ from lrprl.lrp.rules import Epsilon, aggregation
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 from lrprl.nets.gn import GNBlock
 
+SEED_AT = ("mean", "action")
+
 
 @dataclass
 class Explanation:
@@ -43,7 +47,8 @@ class Explanation:
 
     ``inputs``: the relevance of each network input (``edges``/``nodes``/``globals`` or
     ``observation``), ``[h, *B, ...]``; ``entities`` ``[*B, h, C]`` summed per entity (columns in
-    ``entity_names`` order); ``output`` ``[*B, h]`` the explained values μ_i; ``absorbed``
+    ``entity_names`` order); ``output`` ``[*B, h]`` the explained values (μ_i, or tanh μ_i with
+    ``seed_at="action"``); ``absorbed``
     ``[*B, h]`` the relevance the biases (and ε) took.
     """
 
@@ -90,10 +95,20 @@ class LRP:
     """
 
     def __init__(
-        self, actor, graph: EntityGraph, rule=None, track_absorbed: bool = True, chunk_size: int = 64
+        self,
+        actor,
+        graph: EntityGraph,
+        rule=None,
+        track_absorbed: bool = True,
+        chunk_size: int = 64,
+        seed_at: str = "mean",
     ):
-        self.actor, self.graph, self.rule = actor, graph, rule or Epsilon()
+        if seed_at not in SEED_AT:
+            raise ValueError(f"unknown seed_at {seed_at!r}; valid: {', '.join(SEED_AT)}")
+        self.actor, self.graph, self.rule, self.seed_at = actor, graph, rule or Epsilon(), seed_at
         self.policy = policy_module(actor)
+        self.bias = getattr(self.rule, "bias", "absorb")
+        self.masks = _real_inputs(self.policy, graph) if isinstance(self.policy, GNPolicy) else {}
         self.epsilon = getattr(self.rule, "epsilon", 1e-9)
         self.track = track_absorbed  # False: skip the bias bookkeeping (Explanation.absorbed is None)
         # states per pass: action-wide relevance tensors are h × larger than activations, and
@@ -127,7 +142,8 @@ class LRP:
         inputs = [td.get(k) for k in keys.values()]
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
-        relevance = seed_relevance(loc)
+        explained = loc if self.seed_at == "mean" else torch.tanh(loc)
+        relevance = seed_relevance(explained)
         absorbed = (
             torch.zeros(relevance.shape[:-1], dtype=loc.dtype, device=loc.device) if self.track else None
         )
@@ -140,7 +156,7 @@ class LRP:
             inputs=r_inputs,
             entities=self.per_entity(r_inputs).movedim(0, -2),
             entity_names=self.graph.entities,
-            output=loc,
+            output=explained,
             absorbed=None if absorbed is None else absorbed.movedim(0, -1),
         )
 
@@ -150,7 +166,9 @@ class LRP:
         """The rule of the Linear layer ``name`` on its recorded input and output."""
         layer = self.policy.get_submodule(name)
         x, z = rec.inputs[name], rec.outputs[name]
-        r, a = self.rule.linear(x, layer.weight, layer.bias, relevance, z=z, track=self.track, inplace=True)
+        r, a = self.rule.linear(
+            x, layer.weight, layer.bias, relevance, z=z, track=self.track, inplace=True, mask=self.masks.get(name)
+        )
         return r, _accumulate(absorbed, a)
 
     def _aggregate(self, rec: Recorder, name: str, relevance, absorbed):
@@ -164,6 +182,7 @@ class LRP:
             y=rec.outputs[name],
             track=self.track,
             inplace=True,
+            bias=self.bias,
         )
         return r, _accumulate(absorbed, a)
 
@@ -223,11 +242,27 @@ class LRP:
         return torch.stack(columns, -1)
 
 
+def _real_inputs(policy: GNPolicy, graph: EntityGraph) -> dict[str, torch.Tensor]:
+    """The structural zeros of a GN policy's layer inputs, as masks of the real inputs (where a
+    spread bias share may go): the edge padding at block 1's φe (``edge_index = -1``), and at each
+    φv the ``ρ_in``/``ρ_out`` columns of nodes without incoming/outgoing edges (means of nothing)."""
+    masks = {"gn.block1.phi_e": torch.as_tensor(graph.edge_index >= 0)}
+    for name in ("gn.block1", "gn.block2"):
+        block: GNBlock = policy.get_submodule(name)
+        hidden = block.phi_e.out_features
+        node_in = block.phi_v.in_features - 2 * hidden
+        has_in, has_out = (block.rho_in.count > 0).unsqueeze(-1), (block.rho_out.count > 0).unsqueeze(-1)
+        nodes = has_in.new_ones(len(has_in), node_in)
+        masks[name + ".phi_v"] = torch.cat([nodes, has_in.expand(-1, hidden), has_out.expand(-1, hidden)], -1)
+    return masks
+
+
 def _accumulate(absorbed, a):
     """Add a layer's absorbed relevance, summed over its entity axis if it has one."""
     if absorbed is None or a is None:
         return absorbed
-    return absorbed + a.reshape(*absorbed.shape, -1).sum(-1)
+    extra = tuple(range(absorbed.dim(), a.dim()))  # (an empty batch has no size to infer)
+    return absorbed + (a.sum(extra) if extra else a)
 
 
 def _split(r, sizes):

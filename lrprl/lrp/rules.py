@@ -13,12 +13,16 @@ Linear ``z_j = Σ_i x_i w_ij + b_j``, with ``z_ij = x_i w_ij``:
 Bias shares: the bias ``b_j`` is an input of neuron j and takes the share ``b_j · s_j`` of its
 relevance (``s_j = R_j / z_j``, ε included). ``bias="absorb"`` (default, as zennit and captum)
 drops that share, so ``Σ_i R_i = Σ_j R_j − absorbed``; ``bias="spread"`` hands it in equal parts
-to the nonzero inputs, so relevance is conserved (up to ε). Every rule returns ``(R_in, absorbed)`` with
-``absorbed`` of shape ``[h, *B]``.
+to the layer's real inputs — every input but the structural zeros named by ``mask`` (the graph's
+padding, an aggregate over no edges), whatever its value — so relevance is conserved exactly.
+Every rule returns ``(R_in, absorbed)`` with ``absorbed`` of shape ``[h, *B]``.
 
 Mean aggregation ``y_i = Σ_k A_ik x_k`` (no bias, ``A ≥ 0`` fixed): proportional to each source's
 contribution, ``R_k = Σ_i A_ik x_k / (y_i + ε·sign(y_i)) · R_i`` — the ε-rule of a fixed linear map,
-applied per feature along the entity axis, for every rule (the authors divide by the sum).
+applied per feature along the entity axis, for every rule (the authors divide by the sum). With
+``bias="spread"`` the stabiliser's share goes to the sources by their weights,
+``R_k = Σ_i A_ik (x_k + ε·sign(y_i)) / (y_i + ε·sign(y_i)) · R_i``, so a mean of zeros passes its
+relevance on in equal parts instead of absorbing it.
 
 ReLU passes relevance unchanged; ``cat`` splits it; the index that built the graph scatters it back.
 """
@@ -47,15 +51,17 @@ def _divide(r: torch.Tensor, d: torch.Tensor, eps: float, inplace: bool = False)
     return torch.where(d == 0, torch.zeros((), dtype=r.dtype), r / torch.where(d == 0, torch.ones_like(d), d))
 
 
-def _spread(x: torch.Tensor, r_in: torch.Tensor, share: torch.Tensor, bias: str):
+def _spread(x: torch.Tensor, r_in: torch.Tensor, share: torch.Tensor, bias: str, mask=None):
     """Apply the bias policy; ``share`` ``[h, *B, ...]`` is the bias relevance of each output row.
 
-    ``spread`` splits it equally among the row's nonzero inputs (a zero input — padding, an
-    empty aggregate — gets none); a row with no nonzero input keeps it absorbed.
+    ``spread`` splits it equally among the row's real inputs: all of them, or those where the
+    boolean ``mask`` (broadcast against ``x``) is true; a row without real inputs keeps it absorbed.
     """
     if bias != "spread":
         return r_in, share
-    live = (x != 0).to(x.dtype)
+    if mask is None:
+        return r_in + (share / x.shape[-1]).unsqueeze(-1), torch.zeros_like(share)
+    live = mask.to(x.dtype).expand_as(x)
     count = live.sum(-1)
     r_in = r_in + (share / count.clamp(min=1)).unsqueeze(-1) * live
     return r_in, torch.where(count > 0, torch.zeros_like(share), share)
@@ -68,10 +74,12 @@ class Epsilon:
     epsilon: float = 1e-9
     bias: str = "absorb"
 
-    def linear(self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False):
+    def linear(
+        self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False, mask=None
+    ):
         """``(R_in, absorbed)``; ``z`` (the layer's output) is recomputed if not given; with
         ``track=False`` and absorbed biases the bias shares are not computed (returns None);
-        ``inplace`` may overwrite ``relevance``."""
+        ``inplace`` may overwrite ``relevance``; ``mask``: the real inputs (``bias="spread"``)."""
         z = torch.nn.functional.linear(x, weight, bias) if z is None else z
         d = _stabilise(z, self.epsilon)
         s = _divide(relevance, d, self.epsilon, inplace)
@@ -81,7 +89,7 @@ class Epsilon:
         share = s * (d - z)  # ε sign(z_j) s_j
         if bias is not None:
             share = share + s * bias
-        return _spread(x, r_in, share.sum(-1), self.bias)
+        return _spread(x, r_in, share.sum(-1), self.bias, mask)
 
 
 @dataclass(frozen=True)
@@ -97,7 +105,9 @@ class AlphaBeta:
         if abs(self.alpha - self.beta - 1.0) > 1e-9:
             raise ValueError(f"αβ-rule needs alpha - beta = 1 (got alpha={self.alpha}, beta={self.beta})")
 
-    def linear(self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False):
+    def linear(
+        self, x, weight, bias, relevance, z=None, track: bool = True, inplace: bool = False, mask=None
+    ):
         xp, xn = x.clamp(min=0), x.clamp(max=0)
         wp, wn = weight.clamp(min=0), weight.clamp(max=0)
         b = torch.zeros(weight.shape[0], dtype=x.dtype, device=x.device) if bias is None else bias
@@ -111,7 +121,7 @@ class AlphaBeta:
             sn = _divide(relevance, zn + b.clamp(max=0) - self.epsilon, self.epsilon)
             r_in = r_in - self.beta * (xp * (sn @ wn) + xn * (sn @ wp))
             share = share - self.beta * sn * b.clamp(max=0)
-        return _spread(x, r_in, share.sum(-1), self.bias)
+        return _spread(x, r_in, share.sum(-1), self.bias, mask)
 
 
 def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as in the literature)
@@ -119,22 +129,42 @@ def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as i
     return AlphaBeta(1.0, 0.0, bias=bias)
 
 
-def aggregation(agg, x, relevance, epsilon: float = 1e-9, y=None, track: bool = True, inplace: bool = False):
+def aggregation(
+    agg,
+    x,
+    relevance,
+    epsilon: float = 1e-9,
+    y=None,
+    track: bool = True,
+    inplace: bool = False,
+    bias: str = "absorb",
+):
     """Mean aggregation ``y = A x`` over the entity axis: ``x [*B, K, F]``, ``R [h, *B, I, F]``.
 
     ``R_k = A[seg_k, k] x_k · R_seg_k / (y_seg_k + ε·sign)``: each item has one segment, so the
-    sum over ``i`` is a gather (``agg`` is a :class:`~lrprl.nets.gn.MeanAggregation`).
+    sum over ``i`` is a gather (``agg`` is a :class:`~lrprl.nets.gn.MeanAggregation`). With
+    ``bias="spread"`` ``x_k`` becomes ``x_k + ε·sign(y_seg_k)`` (module docstring: conserved).
     Returns ``(R_x [h, *B, K, F], absorbed [h, *B] or None)``; only the ε stabiliser is absorbed.
     """
     y = torch.matmul(agg.weight.to(x.dtype), x) if y is None else y
     d = _stabilise(y, epsilon)
+    spread = bias == "spread"
+    if spread:
+        eps_part = d - y  # [*B, I, F], before ``s`` may overwrite anything
     s = _divide(relevance, d, epsilon, inplace)
-    scale = x * agg.share.to(x.dtype).unsqueeze(-1)  # A[seg_k, k] x_k, not action-wide
+    share = agg.share.to(x.dtype).unsqueeze(-1)
     if s.shape[-2] == 1:  # a global mean: broadcast instead of gathering
-        r_in = s * scale
+        source = x + eps_part if spread else x
+        r_in = s * (source * share)
     else:
-        r_in = s.index_select(-2, agg.segment).mul_(scale)
-    return r_in, (s * (d - y)).sum((-1, -2)) if track else None
+        source = x + eps_part.index_select(-2, agg.segment) if spread else x
+        r_in = s.index_select(-2, agg.segment).mul_(source * share)  # A[seg_k, k] x_k, not action-wide
+    if not track:
+        return r_in, None
+    if spread:  # an empty segment (no items) has nowhere to send its relevance
+        empty = (agg.count == 0).to(x.dtype).unsqueeze(-1)
+        return r_in, (s * d * empty).sum((-1, -2))  # R_i = s_i d_i
+    return r_in, (s * (d - y)).sum((-1, -2))
 
 
 def make_rule(name: str, epsilon: float = 1e-9, alpha: float = 2.0, beta: float = 1.0, bias: str = "absorb"):

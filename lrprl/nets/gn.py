@@ -26,20 +26,35 @@ from torch import nn
 class MeanAggregation(nn.Module):
     """``y[..., i, :] = Σ_k A[i, k] x[..., k, :]`` with ``A`` a fixed row-normalised 0/1 matrix.
 
-    ``A[i, k] = 1/|{k : segment_k = i}|`` (rows of empty segments are 0, giving a zero mean), or
-    ``1/K`` everywhere for a global mean (``segments=None``). Each item belongs to exactly one
-    segment, so ``A`` is also kept as ``segment[k]`` and ``share[k] = A[segment[k], k]``.
+    ``A[i, k] = 1/n_i`` for the ``n_i = |{k : segment_k = i}|`` items of segment i (rows of empty
+    segments are 0, giving a zero mean), or ``1/K`` everywhere for a global mean
+    (``segments=None``). Each item belongs to exactly one segment, so ``A`` is also kept as
+    ``segment[k]`` and ``share[k] = A[segment[k], k]``. ``A`` is rebuilt from the integer counts
+    whenever the module changes dtype or device, so it is exact in every precision (``1/7`` in
+    float64 is not a float32 ``1/7`` cast up).
     """
 
     def __init__(self, n_items: int, n_segments: int = 1, segments: Sequence[int] | None = None):
         super().__init__()
         segment = torch.zeros(n_items, dtype=torch.long) if segments is None else torch.as_tensor(segments)
-        a = torch.zeros(n_segments, n_items)
-        a[segment, torch.arange(n_items)] = 1.0
-        a = a / a.sum(1, keepdim=True).clamp_min(1.0)
-        self.register_buffer("weight", a)
+        indicator = torch.zeros(n_segments, n_items)
+        indicator[segment, torch.arange(n_items)] = 1.0
+        # derived from the constructor's arguments: not saved, so older checkpoints still load
+        self.register_buffer("indicator", indicator, persistent=False)
+        self.register_buffer("count", indicator.sum(1), persistent=False)  # n_i
         self.register_buffer("segment", segment.long())
-        self.register_buffer("share", a[segment, torch.arange(n_items)])
+        self.register_buffer("weight", torch.empty(0))
+        self.register_buffer("share", torch.empty(0))
+        self._derive()
+
+    def _derive(self) -> None:
+        self.weight = self.indicator / self.count.clamp_min(1.0).unsqueeze(-1)
+        self.share = self.weight[self.segment, torch.arange(len(self.segment), device=self.segment.device)]
+
+    def _apply(self, fn, *args, **kwargs):
+        out = super()._apply(fn, *args, **kwargs)
+        self._derive()
+        return out
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.matmul(self.weight.to(x.dtype), x)
