@@ -37,19 +37,23 @@ class MeanAggregation(nn.Module):
     def __init__(self, n_items: int, n_segments: int = 1, segments: Sequence[int] | None = None):
         super().__init__()
         segment = torch.zeros(n_items, dtype=torch.long) if segments is None else torch.as_tensor(segments)
-        indicator = torch.zeros(n_segments, n_items)
-        indicator[segment, torch.arange(n_items)] = 1.0
-        # derived from the constructor's arguments: not saved, so older checkpoints still load
-        self.register_buffer("indicator", indicator, persistent=False)
-        self.register_buffer("count", indicator.sum(1), persistent=False)  # n_i
+        self.n_segments = n_segments
         self.register_buffer("segment", segment.long())
         self.register_buffer("weight", torch.empty(0))
         self.register_buffer("share", torch.empty(0))
         self._derive()
 
+    @property
+    def count(self) -> torch.Tensor:
+        """``n_i``, the number of items of each segment (0 for an empty one)."""
+        return torch.bincount(self.segment, minlength=self.n_segments)
+
     def _derive(self) -> None:
-        self.weight = self.indicator / self.count.clamp_min(1.0).unsqueeze(-1)
-        self.share = self.weight[self.segment, torch.arange(len(self.segment), device=self.segment.device)]
+        """``A`` and ``share`` from the integer segment counts, in the buffers' current dtype."""
+        items = torch.arange(len(self.segment), device=self.segment.device)
+        self.share = 1.0 / self.count.to(self.weight.dtype)[self.segment]
+        self.weight = torch.zeros(self.n_segments, len(items), dtype=self.weight.dtype, device=items.device)
+        self.weight[self.segment, items] = self.share
 
     def _apply(self, fn, *args, **kwargs):
         out = super()._apply(fn, *args, **kwargs)
