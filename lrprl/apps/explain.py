@@ -26,7 +26,9 @@ def main(cfg) -> None:
     out = Path(HydraConfig.get().runtime.output_dir)
     rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
     rule = make_rule(rule.pop("name"), **rule)
-    report = explain(list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name)
+    report = explain(
+        list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name
+    )
     print(
         f"explained {len(report['per_run'])} run(s) of {report['env']} ({report['net']}); skipped {len(report['skipped'])}"
     )

@@ -167,7 +167,14 @@ class LRP:
         layer = self.policy.get_submodule(name)
         x, z = rec.inputs[name], rec.outputs[name]
         r, a = self.rule.linear(
-            x, layer.weight, layer.bias, relevance, z=z, track=self.track, inplace=True, mask=self.masks.get(name)
+            x,
+            layer.weight,
+            layer.bias,
+            relevance,
+            z=z,
+            track=self.track,
+            inplace=True,
+            mask=self.masks.get(name),
         )
         return r, _accumulate(absorbed, a)
 
