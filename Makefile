@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test run lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: install test test-fast run lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -21,6 +21,10 @@ $(STAMP): pyproject.toml constraints.txt
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# the unit tests only (no training): under a minute on 2 cores
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m fast
 
 # The whole pipeline at a reduced scale (FetchReachJoint, gravity compensated): GN agents,
 # their LRP explanation, the occlusion + blocking sweep with MLP agents, the report.

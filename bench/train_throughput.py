@@ -22,8 +22,9 @@ import torch
 from omegaconf import OmegaConf
 
 from lrprl.config import NetKind, TrainConfig
-from lrprl.sac import build, plain_config, train, update
-from lrprl.transforms import EDGES, GLOBALS, NODES
+from lrprl.envs.transforms import EDGES, GLOBALS, NODES
+from lrprl.run import plain_config
+from lrprl.sac import build, train, update
 
 
 class PlainSAC:
@@ -88,7 +89,15 @@ def time_updates(fn, n):
 def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float]:
     torch.manual_seed(0)
     config = plain_config(config_for(net))
-    env, _, actor, loss, target, optimizer, buffer = build(config, torch.device("cpu"))
+    agent = build(config, torch.device("cpu"))
+    env, actor, loss, target, optimizer, buffer = (
+        agent.env,
+        agent.actor,
+        agent.loss,
+        agent.target,
+        agent.optimizer,
+        agent.buffer,
+    )
     buffer.extend(env.rollout(2000, break_when_any_done=False).reshape(-1))
     keys = [EDGES, NODES, GLOBALS] if net == "gn" else ["observation"]
     plain = PlainSAC(actor, loss.qvalue_network, keys, env.action_spec.shape[-1])

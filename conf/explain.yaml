@@ -1,6 +1,6 @@
 # lrprl-explain: LRP explanation of trained runs (Algorithm 1). Schema: lrprl/config.py (ExplainConfig).
-#   lrprl-explain runs=[multirun/2026-12-13/10-00-00]      # every done run below a sweep
-#   lrprl-explain runs=[runs/fetch_reach/gn/none/seed0] rule.name=zplus sign=abs
+#   lrprl-explain runs=[multirun/fetch_reach_explanation]   # every done run below a sweep
+#   lrprl-explain runs=[runs/fetch_reach/gn/standard/seed0] rule.name=zplus sign=abs
 defaults:
   - explain_schema
   - _self_

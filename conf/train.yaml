@@ -3,7 +3,7 @@ defaults:
   - train_schema
   - env: fetch_reach
   - net: gn
-  - ablation: none
+  - ablation: standard
   - budget: reduced
   - _self_
 
@@ -17,10 +17,10 @@ explain_during_training: false   # log LRP relevance (/relevance) at every evalu
 
 hydra:
   run:   # deterministic, so relaunching the same command resumes the run
-    dir: runs/${lrprl.run_path:${env.name},${net.kind},${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting},${seed}}
+    dir: runs/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
   sweep:
     dir: multirun/${sweep_name}
-    subdir: ${lrprl.run_path:${env.name},${net.kind},${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting},${seed}}
+    subdir: ${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
   job:
     chdir: false
   callbacks:

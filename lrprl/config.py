@@ -1,7 +1,8 @@
 """Hydra structured configs: the schema every ``conf/`` file and command-line override is checked against.
 
 The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablation``
-(lrprl.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget`` (run lengths).
+(lrprl.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
+(run lengths), ``explain`` (lrprl.lrp, for relevance logged during training).
 """
 
 from __future__ import annotations
@@ -11,6 +12,10 @@ from enum import Enum
 
 from hydra.core.config_store import ConfigStore
 
+from lrprl.run import run_path
+from lrprl.setting import all_settings as settings_of
+from lrprl.setting import of_config
+
 
 class NetKind(Enum):
     gn = "gn"
@@ -18,7 +23,7 @@ class NetKind(Enum):
 
 
 class AblationKind(Enum):
-    none = "none"
+    standard = "standard"
     occlude = "occlude"
     block = "block"
 
@@ -46,7 +51,7 @@ class NetConfig:
 
 @dataclass
 class AblationConfig:
-    kind: AblationKind = AblationKind.none
+    kind: AblationKind = AblationKind.standard
     entities: list[str] = field(default_factory=list)  # occlude: entity names
     joints: list[str] = field(default_factory=list)  # block: joint names
     mode: BlockMode = BlockMode.lock
@@ -74,23 +79,6 @@ class BudgetConfig:
     final_k: int = 3  # final performance = mean eval return over the last K evaluations
 
 
-@dataclass
-class TrainConfig:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    net: NetConfig = field(default_factory=NetConfig)
-    ablation: AblationConfig = field(default_factory=AblationConfig)
-    # the sweepable form of an ablation: standard | occlude:<entity> | block:<joint> ('' = use ablation)
-    setting: str = ""
-    sac: SACConfig = field(default_factory=SACConfig)
-    budget: BudgetConfig = field(default_factory=BudgetConfig)
-    seed: int = 0
-    device: str = "auto"  # auto (CUDA where present) | cpu | cuda | cuda:N
-    torch_threads: int = 0  # 0: leave torch's default
-    progress: bool = True
-    explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
-    sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
-
-
 class RuleName(Enum):
     epsilon = "epsilon"
     alphabeta = "alphabeta"
@@ -114,6 +102,33 @@ class RuleConfig:
     alpha: float = 2.0  # αβ-rule, α − β = 1
     beta: float = 1.0
     bias: str = "absorb"  # absorb | spread
+
+
+@dataclass
+class TrainingExplainConfig:
+    """LRP of the eval episodes at every evaluation (``explain_during_training=true``)."""
+
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    sign: Sign = Sign.signed
+    seed_at: SeedAt = SeedAt.mean
+
+
+@dataclass
+class TrainConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    net: NetConfig = field(default_factory=NetConfig)
+    ablation: AblationConfig = field(default_factory=AblationConfig)
+    # the sweepable form of an ablation: standard | occlude:<entity> | block:<joint> ('' = use ablation)
+    setting: str = ""
+    sac: SACConfig = field(default_factory=SACConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    seed: int = 0
+    device: str = "auto"  # auto (CUDA where present) | cpu | cuda | cuda:N
+    torch_threads: int = 0  # 0: leave torch's default
+    progress: bool = True
+    explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
+    explain: TrainingExplainConfig = field(default_factory=TrainingExplainConfig)
+    sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
 
 
 @dataclass
@@ -159,36 +174,32 @@ def explain_dir(out, runs) -> str:
     raise ValueError("lrprl-explain needs runs=[DIR,...] (run or sweep directories)")
 
 
-def parse_setting(setting: str) -> tuple[str, list[str]]:
-    """``standard`` | ``occlude:<entity>[+<entity>…]`` | ``block:<joint>[+…]`` → (kind, names)."""
-    if setting in ("standard", "none"):
-        return "none", []
-    kind, _, names = setting.partition(":")
-    if kind not in ("occlude", "block") or not names:
-        raise ValueError(
-            f"bad setting {setting!r}; use standard, occlude:<entity>[+<entity>] or block:<joint>[+<joint>]"
-        )
-    return kind, names.split("+")
+def _plain(value):
+    """Resolvers receive enum fields as enums."""
+    return getattr(value, "name", value)
 
 
-def ablation_tag(kind, entities, joints, mode, setting="") -> str:
-    """A run-directory name for an ablation: ``none``, ``occlude-torso``, ``block-lock-foot+leg``."""
-    kind = getattr(kind, "name", kind)
-    if setting:
-        kind, names = parse_setting(str(setting))
-        entities = joints = names
-    if kind == "occlude":
-        return "occlude-" + "+".join(entities)
-    if kind == "block":
-        return f"block-{getattr(mode, 'name', mode)}-" + "+".join(joints)
-    return "none"
+def setting_tag(kind, entities, joints, mode, setting="") -> str:
+    """The run-directory name of a config's ablation (:attr:`lrprl.setting.Setting.tag`)."""
+    ablation = {
+        "kind": _plain(kind),
+        "entities": list(entities),
+        "joints": list(joints),
+        "mode": _plain(mode),
+    }
+    return of_config({"ablation": ablation, "setting": setting}).tag
 
 
-def run_path(env, net, kind, entities, joints, mode, setting, seed) -> str:
-    """``<env>/<net>/<ablation tag>/seed<seed>``: where a run lives inside runs/ or a sweep."""
-    return (
-        f"{env}/{getattr(net, 'name', net)}/{ablation_tag(kind, entities, joints, mode, setting)}/seed{seed}"
-    )
+def run_dir(env, net, setting_tag: str, seed) -> str:
+    """``<env>/<net>/<setting tag>/seed<seed>`` (:func:`lrprl.run.run_path`)."""
+    return run_path(_plain(env), _plain(net), setting_tag, seed)
+
+
+def all_settings(env: str, mode: str = "lock") -> str:
+    """``standard,occlude:<e1>,…,block:<j1>,…`` for a sweeper: every setting of ``env``'s robot."""
+    from lrprl.envs.entities import entity_graph
+
+    return ",".join(str(s) for s in settings_of(entity_graph(env), mode))
 
 
 def register() -> None:
@@ -198,6 +209,8 @@ def register() -> None:
     ConfigStore.instance().store(name="report_schema", node=ReportConfig)
     from omegaconf import OmegaConf
 
-    OmegaConf.register_new_resolver("lrprl.run_path", run_path, replace=True)
+    OmegaConf.register_new_resolver("lrprl.setting_tag", setting_tag, replace=True)
+    OmegaConf.register_new_resolver("lrprl.run_path", run_dir, replace=True)
+    OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
     OmegaConf.register_new_resolver("lrprl.explain_dir", explain_dir, replace=True)
     OmegaConf.register_new_resolver("lrprl.report_dir", report_dir, replace=True)

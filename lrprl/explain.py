@@ -9,7 +9,6 @@ importances of that mean are reported, with the per-seed values beside them.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -17,38 +16,26 @@ import torch
 
 from lrprl import checkpoint
 from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
-from lrprl.envs import make_env
-from lrprl.logging import read_log, write_log
-from lrprl.lrp import LRP, make_rule
+from lrprl.envs import env_kwargs, make_env
+from lrprl.lrp import make_rule
 from lrprl.lrp.algorithm import (
     RELEVANCE_TOPIC,
-    average,
-    entity_importance,
-    joint_importance,
+    algorithm1,
     relevance_message,
     rollout_states,
     scores,
 )
-from lrprl.sac import CHECKPOINTS, LOG, RESULT, build, env_kwargs, read_result
+from lrprl.mcap_log import read_log, rewrite_log
+from lrprl.nets.builders import build_actor
+from lrprl.run import CHECKPOINTS, LOG, RESULT, find_runs, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
-
-
-def find_runs(paths) -> list[Path]:
-    """Run directories (holding ``result.json``) at or below each path, sorted."""
-    found = set()
-    for p in map(Path, paths):
-        if (p / RESULT).is_file():
-            found.add(p)
-        elif p.is_dir():
-            found.update(r.parent for r in p.rglob(RESULT))
-        else:
-            raise FileNotFoundError(f"{p}: no such run or sweep directory")
-    return sorted(found)
+ACTOR_PREFIX = "actor_network_params."  # where TorchRL's SACLoss keeps the actor's parameters
 
 
 def load_policy(run_dir: Path, device="cpu"):
-    """``(actor, config)`` of a trained run, from its newest readable checkpoint."""
+    """``(actor, config, frames)`` of a trained run, from its newest readable checkpoint; builds
+    only the actor (and one env for its specs)."""
     result = read_result(run_dir)
     if result is None:
         raise ValueError(f"{run_dir}: no readable {RESULT}")
@@ -56,9 +43,16 @@ def load_policy(run_dir: Path, device="cpu"):
     ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
     if ckpt is None:
         raise ValueError(f"{run_dir}: no checkpoint")
-    _, _, actor, loss, *_ = build(config, torch.device(device))
-    loss.load_state_dict(checkpoint.load_state(ckpt)["loss"])
-    return actor, config, int(ckpt.name)
+    env = make_env(**env_kwargs(config))
+    net = config["net"]
+    actor = build_actor(
+        net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
+    )
+    env.close()
+    saved = checkpoint.load_state(ckpt)["loss"]
+    weights = {k.removeprefix(ACTOR_PREFIX): v for k, v in saved.items() if k.startswith(ACTOR_PREFIX)}
+    actor.load_state_dict(weights)
+    return actor.to(device), config, int(ckpt.name)
 
 
 def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
@@ -66,9 +60,8 @@ def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_a
     actor, config, frames = load_policy(run_dir)
     env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
     states = rollout_states(env, actor, episodes)
-    lrp = LRP(actor, env.entity_graph, rule, track_absorbed=False, seed_at=seed_at)
-    r = average(lrp(states).entities, sign)
     graph = env.entity_graph
+    r = algorithm1(actor, graph, states, rule, sign, seed_at)
     info = {
         "run_dir": str(run_dir),
         "seed": config["seed"],
@@ -83,14 +76,30 @@ def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_a
 
 
 def log_relevance(run_dir: Path, message: dict) -> None:
-    """Add a ``/relevance`` message to a finished run log (rewritten atomically)."""
-    path = Path(run_dir) / LOG
-    old = read_log(path)
-    tmp = path.with_suffix(".tmp.mcap")
-    writer = write_log(tmp, old)
+    """Add a ``/relevance`` message to a finished run log (rewritten crash-safely)."""
+    writer, _ = rewrite_log(Path(run_dir) / LOG)
     writer.log(RELEVANCE_TOPIC, message)
     writer.close()
-    os.replace(tmp, path)
+
+
+def during_training(config: dict):
+    """The ``on_eval`` callbacks of a run config: with ``explain_during_training``, Algorithm 1
+    on each evaluation's states with the configured rule (``explain.*``), logged to ``/relevance``."""
+    if not config.get("explain_during_training"):
+        return []
+    settings = config["explain"]
+    rule = dict(settings["rule"])
+    rule = make_rule(rule.pop("name"), **rule)
+
+    def log_relevance_of(frames, states, agent, writer):
+        graph = agent.env.entity_graph
+        r = algorithm1(agent.actor, graph, states, rule, settings["sign"], settings["seed_at"])
+        writer.log(
+            RELEVANCE_TOPIC,
+            relevance_message(r, frames, graph.action_names, graph.entities, source="training"),
+        )
+
+    return [log_relevance_of]
 
 
 def explain(
@@ -106,6 +115,17 @@ def explain(
     rule = rule or make_rule("epsilon")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs)
+    report = _relevance_report(matrices, infos, skipped)
+    report.update(
+        rule=vars(rule) | {"name": type(rule).__name__}, sign=sign, seed_at=seed_at, episodes=episodes
+    )
+    _write(out, report, torch.stack(matrices))
+    return report
+
+
+def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
+    """Algorithm 1 on every done run: ``(matrices, infos, skipped)``; skipped runs say why."""
     matrices, infos, skipped = [], [], []
     for run_dir in find_runs(runs):
         result = read_result(run_dir) or {}
@@ -127,66 +147,68 @@ def explain(
         matrices.append(r)
         infos.append(info)
         if log_to_runs:
-            log_relevance(
-                run_dir,
-                relevance_message(
-                    r,
-                    info["frames"],
-                    info["actions"],
-                    info["entities"],
-                    episodes=episodes,
-                    source="lrprl-explain",
-                ),
+            message = relevance_message(
+                r,
+                info["frames"],
+                info["actions"],
+                info["entities"],
+                episodes=episodes,
+                source="lrprl-explain",
             )
+            log_relevance(run_dir, message)
     if not matrices:
         raise ValueError(f"no explainable run under {list(map(str, runs))}: {skipped}")
-    per_run = torch.stack(matrices)
-    mean = per_run.mean(0)
-    actions, entities = infos[0]["actions"], infos[0]["entities"]
-    s = scores(mean)
-    per_seed_entity = torch.stack([entity_importance(m) for m in matrices])
-    per_seed_joint = torch.stack([joint_importance(m) for m in matrices])
-    report = {
+    return matrices, infos, skipped
+
+
+def _relevance_report(matrices, infos, skipped) -> dict:
+    """``relevance.json``: the seed-mean matrix, its scores, and each seed's own."""
+    mean = torch.stack(matrices).mean(0)
+    return {
         "env": infos[0]["env"],
         "net": infos[0]["net"],
-        "rule": {k: v for k, v in vars(rule).items()} | {"name": type(rule).__name__},
-        "sign": sign,
-        "seed_at": seed_at,
-        "episodes": episodes,
-        "actions": actions,
-        "entities": entities,
+        "actions": infos[0]["actions"],
+        "entities": infos[0]["entities"],
         "relevance": mean.tolist(),
-        **s,
+        **scores(mean),
         "per_run": [
-            info | {"relevance": m.tolist(), "entity_importance": e.tolist(), "joint_importance": j.tolist()}
-            for info, m, e, j in zip(infos, matrices, per_seed_entity, per_seed_joint)
+            info | {"relevance": m.tolist()} | {k: v for k, v in scores(m).items() if k != "heatmap"}
+            for info, m in zip(infos, matrices)
         ],
         "skipped": skipped,
     }
+
+
+def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
+    """relevance.json, relevance.npz, heatmap.png, importance.png (error bars: std over seeds)."""
     (out / "relevance.json").write_text(json.dumps(report, indent=2))
+    actions, entities = report["actions"], report["entities"]
+    arrays = {
+        k: np.asarray(report[k]) for k in ("relevance", "heatmap", "entity_importance", "joint_importance")
+    }
     np.savez(
         out / "relevance.npz",
-        relevance=mean.numpy(),
         per_run=per_run.numpy(),
-        heatmap=np.asarray(s["heatmap"]),
-        entity_importance=np.asarray(s["entity_importance"]),
-        joint_importance=np.asarray(s["joint_importance"]),
         actions=np.asarray(actions),
         entities=np.asarray(entities),
+        **arrays,
     )
-    n = len(matrices)
-    title = f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {episodes} episodes"
-    heatmap_figure(np.asarray(s["heatmap"]), actions, entities, out / "heatmap.png", title)
+    n = len(per_run)
+    title = f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {report['episodes']} episodes"
+    heatmap_figure(arrays["heatmap"], actions, entities, out / "heatmap.png", title)
+    spread = {
+        k: np.std([r[k] for r in report["per_run"]], axis=0, ddof=1) if n > 1 else None
+        for k in ("entity_importance", "joint_importance")
+    }
     importance_figure(
         entities,
-        s["entity_importance"],
+        report["entity_importance"],
         actions,
-        s["joint_importance"],
+        report["joint_importance"],
         out / "importance.png",
-        per_seed_entity.std(0).numpy() if n > 1 else None,
-        per_seed_joint.std(0).numpy() if n > 1 else None,
+        spread["entity_importance"],
+        spread["joint_importance"],
     )
-    return report
 
 
 def importance_over_training(runs, out: Path) -> Path | None:

@@ -7,104 +7,44 @@ TorchRL ``SACLoss`` (Haarnoja et al. 2018b, automatic temperature), twin Q, no v
     J(α)     = −E[log α · (log π(ã|s) + H̄)],  H̄ = −|A|
     θ̄_i ← τ θ_i + (1 − τ) θ̄_i                                                          (SoftUpdate)
 
-One Adam step on the three losses per update, ``utd`` updates per collected frame after
-``init_random_frames`` uniformly random frames. Evaluation: ``eval_episodes`` episodes of the
-deterministic policy ``a = tanh(μ(s))``. See :func:`train` for the files a run writes.
+The loop (:func:`train`) reads: collect ``frames_per_batch`` frames (uniformly random for the
+first ``init_random_frames``) → store them → ``utd`` updates per frame (:func:`update`: one Adam
+step on the three losses) → every ``eval_every`` frames evaluate ``eval_episodes`` episodes of the
+deterministic policy ``a = tanh(μ(s))`` (:func:`evaluate`; ``on_eval`` callbacks see the visited
+states) → every ``checkpoint_every`` frames checkpoint. The files of a run are
+:mod:`lrprl.run`'s contract.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-import os
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
 from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm import tqdm
 
-from lrprl import checkpoint
-from lrprl.config import parse_setting
-from lrprl.envs import make_env, validate
-from lrprl.logging import MCAPLogger, McapWriter, read_log, write_log
-from lrprl.lrp import LRP
-from lrprl.lrp.algorithm import RELEVANCE_TOPIC, average, relevance_message, rollout_states
+from lrprl import checkpoint, run
+from lrprl.envs import entity_graph, env_kwargs, make_env
+from lrprl.lrp.algorithm import rollout_states
+from lrprl.mcap_log import MCAPLogger, McapWriter, rewrite_log
 from lrprl.nets import build_actor_critic
 
-RESULT = "result.json"
-LOG = "run.mcap"
-CHECKPOINTS = "checkpoints"
 EVAL_SEED_OFFSET = 1_000_003
+OnEval = Callable[[int, TensorDictBase, "Agent", McapWriter], None]  # (frames, states, agent, log)
 
 
 class DivergedError(FloatingPointError):
     pass
-
-
-class RunDirConflict(RuntimeError):
-    pass
-
-
-def plain_config(cfg) -> dict:
-    """The resolved config as plain JSON-able data (enums as their names)."""
-    if isinstance(cfg, DictConfig):
-        return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True, throw_on_missing=True)
-    return dict(cfg)
-
-
-def config_hash(config: dict) -> str:
-    """sha256 of the config minus fields that do not change the result (progress bar)."""
-    relevant = {k: v for k, v in config.items() if k not in ("progress",)}
-    return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def setting_of(config: dict) -> str:
-    """The canonical setting name of a run (``standard``, ``occlude:torso``, ``block:foot``)."""
-    kind, names = ablation_of(config)
-    return "standard" if kind == "none" else f"{kind}:{'+'.join(names)}"
-
-
-def ablation_of(config: dict) -> tuple[str, list[str]]:
-    """(kind, names) of a run: from ``setting`` when given, else from the ``ablation`` group."""
-    if config.get("setting"):
-        if config["ablation"]["kind"] != "none":
-            raise ValueError("give either setting=... or ablation=..., not both")
-        return parse_setting(config["setting"])
-    ablation = config["ablation"]
-    kind = ablation["kind"]
-    return kind, list(
-        ablation["entities"] if kind == "occlude" else ablation["joints"] if kind == "block" else []
-    )
-
-
-def env_kwargs(config: dict) -> dict:
-    """Arguments of :func:`lrprl.envs.make_env` for a run config; checks every name first."""
-    ablation, env = config["ablation"], config["env"]
-    kind, names = ablation_of(config)
-    occlude = names if kind == "occlude" else []
-    block = names if kind == "block" else []
-    if kind == "occlude" and not occlude:
-        raise ValueError("ablation=occlude needs ablation.entities=[...]")
-    if kind == "block" and not block:
-        raise ValueError("ablation=block needs ablation.joints=[...]")
-    kwargs = dict(
-        env=env["name"],
-        obs="graph" if config["net"]["kind"] == "gn" else "flat",
-        occlude=occlude,
-        block=block,
-        block_mode=ablation["mode"],
-        max_episode_steps=env["max_episode_steps"],
-        gravity_compensation=env["gravity_compensation"],
-        include_rootx=env["include_rootx"],
-    )
-    validate(kwargs["env"], kwargs["obs"], occlude, block, kwargs["block_mode"], kwargs["include_rootx"])
-    return kwargs
 
 
 def resolve_device(name: str) -> torch.device:
@@ -113,8 +53,21 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def build(config: dict, device: torch.device):
-    """Envs, actor, critic, loss, target updater, optimiser and replay buffer of a run."""
+@dataclass
+class Agent:
+    """Everything one SAC run trains with."""
+
+    env: EnvBase
+    eval_env: EnvBase
+    actor: torch.nn.Module
+    loss: SACLoss
+    target: SoftUpdate
+    optimizer: torch.optim.Optimizer
+    buffer: TensorDictReplayBuffer
+
+
+def build(config: dict, device: torch.device) -> Agent:
+    """The envs, actor, critic, loss, target updater, optimiser and replay buffer of a run."""
     kwargs = env_kwargs(config)
     env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
     net, sac = config["net"], config["sac"]
@@ -131,7 +84,6 @@ def build(config: dict, device: torch.device):
         delay_qvalue=True,
     )
     loss.make_value_estimator(gamma=sac["gamma"])
-    target = SoftUpdate(loss, tau=sac["tau"])
     optimizer = torch.optim.Adam(
         [
             {"params": list(loss.actor_network_params.flatten_keys().values())},
@@ -143,7 +95,7 @@ def build(config: dict, device: torch.device):
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(sac["buffer_size"], device=device), batch_size=sac["batch_size"]
     )
-    return env, eval_env, actor, loss, target, optimizer, buffer
+    return Agent(env, eval_env, actor, loss, SoftUpdate(loss, tau=sac["tau"]), optimizer, buffer)
 
 
 def update(loss: SACLoss, target: SoftUpdate, optimizer, batch: TensorDictBase) -> TensorDictBase:
@@ -174,191 +126,192 @@ def evaluate(env, actor, episodes: int) -> tuple[dict, TensorDictBase]:
     return out, states
 
 
-def read_result(run_dir: Path) -> dict | None:
-    try:
-        return json.loads((Path(run_dir) / RESULT).read_text())
-    except (OSError, ValueError):
-        return None
+@dataclass
+class Progress:
+    """The counters a checkpoint carries."""
+
+    frames: int = 0
+    episodes: int = 0
+    updates: int = 0
+    evals: list[dict] = field(default_factory=list)
+
+    def summary(self, final_k: int) -> dict:
+        """``result.json``'s numbers: final performance = mean eval return of the last ``final_k``."""
+        last = self.evals[-final_k:]
+        out = {
+            "frames": self.frames,
+            "episodes": self.episodes,
+            "updates": self.updates,
+            "final_performance": sum(e["return"] for e in last) / len(last) if last else math.nan,
+            "eval_curve": self.evals,
+        }
+        if last and "success" in last[0]:
+            out["final_success"] = sum(e["success"] for e in last) / len(last)
+        return out
 
 
-def _write_result(run_dir: Path, result: dict) -> None:
-    tmp = run_dir / (RESULT + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, run_dir / RESULT)
-
-
-def _open_log(run_dir: Path, metadata: dict, resume_frames: int | None) -> McapWriter:
-    """A fresh log, or — when resuming — the old log's messages up to the checkpoint, then new ones."""
-    path, prev = run_dir / LOG, run_dir / ("prev-" + LOG)
-    if resume_frames is None or not (path.exists() or prev.exists()):
-        return McapWriter(path, metadata)
-    if not prev.exists():  # (if it exists, an earlier resume was killed while copying: use it)
-        os.replace(path, prev)
-    old = read_log(prev)
-    kept = [m for m in old.messages if m[2].get("frame", 0) <= resume_frames]
-    old.metadata.update(metadata)
-    writer = write_log(path, old, kept)
-    writer.log(
-        "/resume",
-        {
-            "frame": resume_frames,
-            "previous_log": old.error or "complete",
-            "dropped": len(old.messages) - len(kept),
-        },
-    )
-    writer.flush()
-    prev.unlink()
-    return writer
-
-
-def train(cfg, run_dir) -> dict:
+def train(cfg, run_dir, on_eval: list[OnEval] = ()) -> dict:
     """Train one agent in ``run_dir``; resume from its last checkpoint if there is one.
 
     Writes ``run.mcap`` (topics ``/train``, ``/episode``, ``/eval``, ``/perf``, ``/resume``; the
-    resolved config as metadata ``config``), ``result.json`` (status done|diverged|failed, final
-    performance = mean eval return of the last ``final_k`` evaluations, the eval curve, config
-    hash) and ``checkpoints/``. A run whose ``result.json`` is ``done`` for the same config is not
-    trained again.
+    resolved config as metadata ``config``), ``result.json`` and ``checkpoints/`` (see
+    :mod:`lrprl.run`). A run whose ``result.json`` is ``done`` for the same config is not trained
+    again; ``on_eval`` callbacks run after every evaluation.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    config = plain_config(cfg)
-    chash = config_hash(config)
-    previous = read_result(run_dir)
-    if previous and previous.get("config_hash") not in (None, chash):
-        raise RunDirConflict(
-            f"{run_dir} already holds a run with a different config (hash {previous['config_hash']} != {chash}); "
-            "refusing to mix them. Use another run directory, e.g. for a sweep over other keys "
-            "hydra.sweep.subdir='${hydra.job.override_dirname}'"
-        )
+    config = run.plain_config(cfg)
+    chash = run.config_hash(config)
+    previous = run.check(run_dir, chash)
     if previous and previous.get("status") == "done":
         return previous
-    budget, sac = config["budget"], config["sac"]
     env_kwargs(config)  # a bad name is a clear error before anything is written
-    progress = {"frames": 0, "episodes": 0, "updates": 0, "evals": []}
+    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
     result = {"status": "running", "config_hash": chash, "config": config}
-    graph_only = [k for k in ("observation",) if config["net"]["kind"] == "gn"]
-    collector = writer = None
+    result.update(entities=list(graph.entities), actions=list(graph.action_names))
+    progress, writer = Progress(), None
     try:
         if config["torch_threads"]:
             torch.set_num_threads(config["torch_threads"])
         device = resolve_device(config["device"])
         torch.manual_seed(config["seed"])
-        env, eval_env, actor, loss, target, optimizer, buffer = build(config, device)
-        restored = checkpoint.restore(run_dir / CHECKPOINTS, buffer)
-        if restored is not None:
-            _, state, skipped = restored
-            loss.load_state_dict(state["loss"])
-            optimizer.load_state_dict(state["optimizer"])
-            torch.set_rng_state(state["torch_rng"])
-            progress = state["progress"]
-        frames = progress["frames"]
-        env.set_seed(config["seed"] + frames)
-        eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
-        metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
-        writer = _open_log(run_dir, metadata, frames if restored is not None else None)
-        if restored is not None and skipped:
-            writer.log("/resume", {"frame": frames, "skipped_checkpoints": skipped})
-        logger = MCAPLogger(writer)
-        remaining = budget["total_frames"] - frames
-        if remaining > 0:
-            collector = Collector(
-                env,
-                actor,
-                frames_per_batch=budget["frames_per_batch"],
-                total_frames=remaining,
-                init_random_frames=max(0, budget["init_random_frames"] - frames),
-                device=device,
-                auto_register_policy_transforms=False,  # the policies are feed-forward
-            )
-            bar = tqdm(
-                total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame"
-            )
-            tick, tick_frames = time.perf_counter(), frames
-            for batch in collector:
-                batch = batch.reshape(-1)
-                buffer.extend(batch.exclude(*graph_only, *[("next", k) for k in graph_only]))
-                before, frames = frames, frames + batch.numel()
-                done = batch["next", "done"].squeeze(-1)
-                for ret, length in zip(
-                    batch["next", "episode_reward"][done], batch["next", "step_count"][done]
-                ):
-                    progress["episodes"] += 1
-                    logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, frames)
-                if frames > budget["init_random_frames"]:
-                    for _ in range(max(1, round(batch.numel() * sac["utd"]))):
-                        out = update(loss, target, optimizer, buffer.sample().to(device))
-                        progress["updates"] += 1
-                    logger.log_metrics(_train_metrics(out, progress["updates"]), frames)
-                if budget["eval_every"] > 0 and (
-                    _crossed(before, frames, budget["eval_every"]) or frames >= budget["total_frames"]
-                ):
-                    metrics, states = evaluate(eval_env, actor, budget["eval_episodes"])
-                    ev = {"frame": frames, **metrics}
-                    progress["evals"].append(ev)
-                    logger.log_metrics({f"eval/{k}": v for k, v in ev.items() if k != "frame"}, frames)
-                    if config["explain_during_training"]:
-                        graph = env.entity_graph
-                        r = average(LRP(actor, graph, track_absorbed=False)(states).entities)
-                        message = relevance_message(
-                            r, frames, graph.action_names, graph.entities, source="training"
-                        )
-                        writer.log(RELEVANCE_TOPIC, message)
-                    bar.set_postfix(eval_return=f"{ev['return']:.2f}")
-                now = time.perf_counter()
-                logger.log_metrics(
-                    {"perf/frames_per_s": (frames - tick_frames) / max(now - tick, 1e-9)}, frames
-                )
-                tick, tick_frames = now, frames
-                bar.update(frames - before)
-                progress["frames"] = frames
-                if _crossed(before, frames, budget["checkpoint_every"]) or frames >= budget["total_frames"]:
-                    writer.flush()  # everything logged so far survives with the checkpoint
-                    state = {
-                        "loss": loss.state_dict(),
-                        "optimizer": optimizer.state_dict(),
-                        "torch_rng": torch.get_rng_state(),
-                        "progress": progress,
-                    }
-                    checkpoint.save(run_dir / CHECKPOINTS, frames, state, buffer)
-            bar.close()
-        result.update(status="done", **_summary(progress, budget["final_k"]))
+        agent = build(config, device)
+        progress, resumed = _restore(agent, run_dir)
+        writer = _open_log(run_dir, config, chash, progress.frames, resumed)
+        _loop(agent, config, progress, writer, run_dir, list(on_eval), device)
+        result.update(status="done", **progress.summary(config["budget"]["final_k"]))
     except DivergedError as e:
-        result.update(status="diverged", error=str(e), **_summary(progress, budget["final_k"]))
+        result.update(status="diverged", error=str(e), **progress.summary(config["budget"]["final_k"]))
     except BaseException as e:
-        result.update(
-            status="failed", error=f"{type(e).__name__}: {e}", **_summary(progress, budget["final_k"])
-        )
+        summary = progress.summary(config["budget"]["final_k"])
+        result.update(status="failed", error=f"{type(e).__name__}: {e}", **summary)
         raise
     finally:
-        if collector is not None:
-            collector.shutdown()
         if writer is not None:
             writer.close()
-        _write_result(run_dir, result)
+        run.write_result(run_dir, result)
     return result
 
 
-def _train_metrics(out: TensorDictBase, updates: int) -> dict:
-    """The ``/train`` message: the last update's losses, temperature and policy entropy."""
+def _restore(agent: Agent, run_dir: Path) -> tuple[Progress, list[str] | None]:
+    """Load the newest readable checkpoint into ``agent``: ``(progress, skipped checkpoints)``;
+    ``(Progress(), None)`` for a fresh run."""
+    restored = checkpoint.restore(run_dir / run.CHECKPOINTS, agent.buffer)
+    if restored is None:
+        return Progress(), None
+    _, state, skipped = restored
+    agent.loss.load_state_dict(state["loss"])
+    agent.optimizer.load_state_dict(state["optimizer"])
+    torch.set_rng_state(state["torch_rng"])
+    return Progress(**state["progress"]), skipped
+
+
+def _checkpoint(agent: Agent, progress: Progress, writer: McapWriter, run_dir: Path) -> None:
+    writer.flush()  # everything logged so far survives with the checkpoint
+    state = {
+        "loss": agent.loss.state_dict(),
+        "optimizer": agent.optimizer.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "progress": vars(progress),
+    }
+    checkpoint.save(run_dir / run.CHECKPOINTS, progress.frames, state, agent.buffer)
+
+
+def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed) -> McapWriter:
+    """A fresh log, or — when resuming — the old log's messages up to the checkpoint, then new ones."""
+    metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
+    path = run_dir / run.LOG
+    if resumed is None or not (path.exists() or path.with_name("prev-" + run.LOG).exists()):
+        return McapWriter(path, metadata)
+    writer, old = rewrite_log(path, keep=lambda _, m: m.get("frame", 0) <= frames, metadata=metadata)
+    kept = sum(1 for m in old.messages if m[2].get("frame", 0) <= frames)
+    writer.log(
+        "/resume",
+        {"frame": frames, "previous_log": old.error or "complete", "dropped": len(old.messages) - kept},
+    )
+    if resumed:
+        writer.log("/resume", {"frame": frames, "skipped_checkpoints": resumed})
+    writer.flush()
+    return writer
+
+
+def _loop(agent, config, progress: Progress, writer, run_dir, on_eval, device) -> None:
+    """Collect → store → update → evaluate → checkpoint until ``total_frames``."""
+    budget, frames = config["budget"], progress.frames
+    agent.env.set_seed(config["seed"] + frames)
+    agent.eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
+    if budget["total_frames"] <= frames:
+        return
+    collector = Collector(
+        agent.env,
+        agent.actor,
+        frames_per_batch=budget["frames_per_batch"],
+        total_frames=budget["total_frames"] - frames,
+        init_random_frames=max(0, budget["init_random_frames"] - frames),
+        device=device,
+        auto_register_policy_transforms=False,  # the policies are feed-forward
+    )
+    logger = MCAPLogger(writer)
+    bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
+    tick = (time.perf_counter(), frames)
+    try:
+        for batch in collector:
+            before = progress.frames
+            _store(agent, batch.reshape(-1), progress, logger, graph_only=config["net"]["kind"] == "gn")
+            if progress.frames > budget["init_random_frames"]:
+                _updates(agent, round(batch.numel() * config["sac"]["utd"]), progress, logger, device)
+            if budget["eval_every"] > 0 and (
+                _crossed(before, progress.frames, budget["eval_every"])
+                or progress.frames >= budget["total_frames"]
+            ):
+                ev = _evaluate(agent, budget["eval_episodes"], progress, logger, writer, on_eval)
+                bar.set_postfix(eval_return=f"{ev['return']:.2f}")
+            now = time.perf_counter()
+            logger.log_metrics(
+                {"perf/frames_per_s": (progress.frames - tick[1]) / max(now - tick[0], 1e-9)}, progress.frames
+            )
+            tick = (now, progress.frames)
+            bar.update(progress.frames - before)
+            if (
+                _crossed(before, progress.frames, budget["checkpoint_every"])
+                or progress.frames >= budget["total_frames"]
+            ):
+                _checkpoint(agent, progress, writer, run_dir)
+    finally:
+        bar.close()
+        collector.shutdown()
+
+
+def _store(agent: Agent, batch: TensorDictBase, progress: Progress, logger, graph_only: bool) -> None:
+    """Add a collected batch to the replay buffer (a GN run stores only the graph) and log the
+    episodes it finished."""
+    drop = ["observation", ("next", "observation")] if graph_only else []
+    agent.buffer.extend(batch.exclude(*drop))
+    progress.frames += batch.numel()
+    done = batch["next", "done"].squeeze(-1)
+    for ret, length in zip(batch["next", "episode_reward"][done], batch["next", "step_count"][done]):
+        progress.episodes += 1
+        logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, progress.frames)
+
+
+def _updates(agent: Agent, n: int, progress: Progress, logger, device) -> None:
+    for _ in range(max(1, n)):
+        out = update(agent.loss, agent.target, agent.optimizer, agent.buffer.sample().to(device))
+        progress.updates += 1
     keys = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
-    return {**{f"train/{k}": out[k].item() for k in keys}, "train/updates": updates}
+    metrics = {f"train/{k}": out[k].item() for k in keys}
+    logger.log_metrics({**metrics, "train/updates": progress.updates}, progress.frames)
+
+
+def _evaluate(agent: Agent, episodes: int, progress: Progress, logger, writer, on_eval) -> dict:
+    metrics, states = evaluate(agent.eval_env, agent.actor, episodes)
+    ev = {"frame": progress.frames, **metrics}
+    progress.evals.append(ev)
+    logger.log_metrics({f"eval/{k}": v for k, v in metrics.items()}, progress.frames)
+    for callback in on_eval:
+        callback(progress.frames, states, agent, writer)
+    return ev
 
 
 def _crossed(before: int, after: int, every: int) -> bool:
     return every > 0 and after // every > before // every
-
-
-def _summary(progress: dict, final_k: int) -> dict:
-    evals = progress["evals"]
-    last = evals[-final_k:] if evals else []
-    out = {
-        "frames": progress["frames"],
-        "episodes": progress["episodes"],
-        "updates": progress["updates"],
-        "final_performance": sum(e["return"] for e in last) / len(last) if last else math.nan,
-        "eval_curve": evals,
-    }
-    if last and "success" in last[0]:
-        out["final_success"] = sum(e["success"] for e in last) / len(last)
-    return out

@@ -32,7 +32,8 @@ class ValidateSweep(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.sac import env_kwargs, plain_config
+        from lrprl.envs import env_kwargs
+        from lrprl.run import plain_config
 
         jobs = job_overrides(config)
         distinct = {tuple(o for o in job if o.split("=", 1)[0].lstrip("+~") not in SEED_KEYS) for job in jobs}
@@ -40,7 +41,7 @@ class ValidateSweep(Callback):
         for job in sorted(distinct):
             try:
                 env_kwargs(plain_config(compose(config_name="train", overrides=list(job))))
-            except Exception as e:  # noqa: BLE001 (reported together below)
+            except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:
             # Hydra turns a callback's exceptions into warnings; SystemExit stops the multirun

@@ -7,6 +7,8 @@ import pytest
 from lrprl.envs import entity_graph, make_env, robot_spec
 from lrprl.envs.fetch_reach_joint import ARM_JOINTS
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize("robot", ["walker2d", "fetch_reach"])
 def test_every_observation_index_belongs_to_exactly_one_entity(robot):

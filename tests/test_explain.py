@@ -11,8 +11,9 @@ import torch
 from helpers import config
 
 from lrprl import checkpoint
-from lrprl.explain import find_runs, load_policy
-from lrprl.logging import read_log
+from lrprl.explain import during_training, find_runs, load_policy
+from lrprl.mcap_log import read_log
+from lrprl.run import plain_config
 from lrprl.sac import train
 
 EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
@@ -22,10 +23,8 @@ EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     for seed in (0, 1):
-        train(
-            config("env=fetch_reach", "net=gn", f"seed={seed}", "explain_during_training=true"),
-            root / f"seed{seed}",
-        )
+        cfg = config("env=fetch_reach", "net=gn", f"seed={seed}", "explain_during_training=true")
+        train(cfg, root / f"seed{seed}", on_eval=during_training(plain_config(cfg)))
     (root / "broken").mkdir()
     (root / "broken" / "result.json").write_text(json.dumps({"status": "failed"}))
     return root

@@ -8,6 +8,8 @@ import pytest
 import lrprl.envs.fetch_reach_joint as frj
 from lrprl.envs import make_env
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture
 def env():

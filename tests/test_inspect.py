@@ -10,7 +10,7 @@ import sys
 import pytest
 from helpers import config
 
-from lrprl.logging import McapWriter, read_log
+from lrprl.mcap_log import McapWriter, read_log
 from lrprl.sac import train
 
 INSPECT = os.path.join(os.path.dirname(sys.executable), "lrprl-inspect")

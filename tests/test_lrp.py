@@ -10,6 +10,8 @@ from lrprl.lrp.algorithm import average, rollout_states
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 
+pytestmark = pytest.mark.fast
+
 ROBOTS = ["walker2d", "fetch_reach"]
 
 
@@ -167,7 +169,7 @@ def test_algorithm1_scores_and_sign_convention():
     actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
     st = rollout_states(env, actor, episodes=2, max_steps=30)
     assert st.shape[0] == 60  # 2 episodes of 30 steps
-    r = algorithm1(actor, env, env.entity_graph, episodes=1)
+    r = algorithm1(actor, env.entity_graph, rollout_states(env, actor, episodes=1))
     assert r.shape == (7, 8)
     per_step = LRP(actor, env.entity_graph)(st).entities
     torch.testing.assert_close(average(per_step), per_step.mean(0))

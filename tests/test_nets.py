@@ -6,6 +6,8 @@ import torch
 from lrprl.envs import make_env
 from lrprl.nets import GraphNetwork, MeanAggregation, build_actor_critic
 
+pytestmark = pytest.mark.fast
+
 
 def test_mean_aggregation_is_a_segment_mean():
     agg = MeanAggregation(n_items=4, n_segments=3, segments=[0, 0, 2, 0])

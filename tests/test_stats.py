@@ -8,6 +8,8 @@ from scipy import stats as sps
 
 from lrprl.analysis import stats
 
+pytestmark = pytest.mark.fast
+
 
 def test_mean_ci_is_the_student_t_interval():
     x = [1.0, 2.0, 4.0, 7.0]

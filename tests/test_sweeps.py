@@ -9,7 +9,7 @@ import sys
 import pytest
 from helpers import TINY
 
-from lrprl.logging import read_log
+from lrprl.mcap_log import read_log
 
 BIN = os.path.dirname(sys.executable)
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach"]

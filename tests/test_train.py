@@ -9,7 +9,7 @@ import torch
 from helpers import config, train_cli
 
 from lrprl import checkpoint
-from lrprl.logging import read_log
+from lrprl.mcap_log import read_log
 from lrprl.sac import train
 
 
@@ -148,7 +148,7 @@ def test_bad_overrides_fail_before_training(tmp_path, override, message):
 
 
 def test_a_run_directory_never_mixes_two_configs(tmp_path):
-    from lrprl.sac import RunDirConflict
+    from lrprl.run import RunDirConflict
 
     train(config("env=fetch_reach", "net=mlp"), tmp_path)
     with pytest.raises(RunDirConflict, match="different config"):

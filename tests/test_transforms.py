@@ -5,7 +5,9 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from lrprl.envs import entity_graph, make_env
-from lrprl.transforms import ToGraph
+from lrprl.envs.transforms import ToGraph
+
+pytestmark = pytest.mark.fast
 
 ROBOTS = ["walker2d", "fetch_reach"]
 
@@ -109,3 +111,13 @@ def test_walker_zero_torque_reaches_mujoco_ctrl():
     env.step(td)
     assert env.base_env._env.unwrapped.data.ctrl[2] == 0.0
     assert (env.base_env._env.unwrapped.data.ctrl[[0, 1, 3, 4, 5]] == -1.0).all()
+
+
+@pytest.mark.parametrize("module", ["lrprl.envs.transforms", "lrprl.lrp"])
+def test_every_module_imports_on_its_own(module):
+    """No import cycle: each module is importable first thing in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]

@@ -11,4 +11,4 @@ hydra:
   sweeper:
     params:
       seed: range(10)
-      setting: standard,occlude:shoulder_pan,occlude:shoulder_lift,occlude:upperarm_roll,occlude:elbow_flex,occlude:forearm_roll,occlude:wrist_flex,occlude:wrist_roll,occlude:goal,block:shoulder_pan,block:shoulder_lift,block:upperarm_roll,block:elbow_flex,block:forearm_roll,block:wrist_flex,block:wrist_roll
+      setting: ${lrprl.all_settings:${env.name}}   # standard + every occlusion + every blocking

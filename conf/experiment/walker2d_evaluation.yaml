@@ -15,4 +15,4 @@ hydra:
   sweeper:
     params:
       seed: range(30)
-      setting: standard,occlude:torso,occlude:thigh,occlude:leg,occlude:foot,occlude:thigh_left,occlude:leg_left,occlude:foot_left,block:thigh,block:leg,block:foot,block:thigh_left,block:leg_left,block:foot_left
+      setting: ${lrprl.all_settings:${env.name}}   # standard + every occlusion + every blocking

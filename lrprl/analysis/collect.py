@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import yaml
 
-from lrprl.sac import RESULT, setting_of
+from lrprl.run import RESULT, find_runs, read_result, started_runs
+from lrprl.setting import STANDARD, of_config
 
 COLUMNS = [
     "run_dir", "env", "net", "setting", "kind", "target", "seed", "status",
@@ -17,16 +17,15 @@ COLUMNS = [
 
 
 def _row_from_config(run_dir: Path, config: dict, status: str, result: dict | None) -> dict:
-    setting = setting_of(config)
-    kind, _, target = setting.partition(":")
+    setting = of_config(config)
     result = result or {}
     return {
         "run_dir": str(run_dir),
         "env": config["env"]["name"],
         "net": config["net"]["kind"],
-        "setting": setting,
-        "kind": "standard" if setting == "standard" else kind,
-        "target": target,
+        "setting": str(setting),
+        "kind": setting.kind,
+        "target": "+".join(setting.names) if setting.kind != STANDARD else "",
         "seed": config["seed"],
         "status": status,
         "frames": result.get("frames"),
@@ -35,6 +34,8 @@ def _row_from_config(run_dir: Path, config: dict, status: str, result: dict | No
         "config_hash": result.get("config_hash"),
         "error": result.get("error"),
         "eval_curve": [e["return"] for e in result.get("eval_curve", [])],
+        "entities": result.get("entities"),
+        "actions": result.get("actions"),
     }
 
 
@@ -42,33 +43,25 @@ def collect(sweeps) -> list[dict]:
     """One row per run directory under ``sweeps``: finished ones from ``result.json``; jobs that
     Hydra started but that never wrote one (killed, or failed before training) from their
     ``.hydra/config.yaml``, with status ``missing``."""
-    rows, seen = [], set()
+    rows = []
     for sweep in map(Path, sweeps):
         if not sweep.is_dir():
             raise FileNotFoundError(f"{sweep}: no such sweep directory")
-        for result_path in sorted(sweep.rglob(RESULT)):
+        for run_dir in find_runs([sweep]):
+            result = read_result(run_dir)
             try:
-                result = json.loads(result_path.read_text())
-                rows.append(
-                    _row_from_config(result_path.parent, result["config"], result.get("status", "?"), result)
-                )
-            except (ValueError, KeyError) as e:
-                rows.append({"run_dir": str(result_path.parent), "status": "unreadable", "error": str(e)})
-            seen.add(result_path.parent.resolve())
-        for cfg_path in sorted(sweep.rglob(".hydra/config.yaml")):
-            run_dir = cfg_path.parent.parent
-            if run_dir.resolve() in seen:
-                continue
+                rows.append(_row_from_config(run_dir, result["config"], result.get("status", "?"), result))
+            except (TypeError, ValueError, KeyError) as e:
+                error = f"unreadable {RESULT}" if result is None else f"{type(e).__name__}: {e}"
+                rows.append({"run_dir": str(run_dir), "status": "unreadable", "error": error})
+        for run_dir in started_runs(sweep):
             try:
-                config = yaml.safe_load(cfg_path.read_text())
+                config = yaml.safe_load((run_dir / ".hydra" / "config.yaml").read_text())
                 if "budget" not in config:  # an lrprl-explain/-report output, not a training job
                     continue
-                rows.append(
-                    _row_from_config(
-                        run_dir, config, "missing", {"error": "no result.json (killed or failed early)"}
-                    )
-                )
-            except Exception as e:  # noqa: BLE001
+                missing = {"error": f"no {RESULT} (killed or failed early)"}
+                rows.append(_row_from_config(run_dir, config, "missing", missing))
+            except Exception as e:  # any damage: reported in the row
                 rows.append({"run_dir": str(run_dir), "status": "unreadable", "error": str(e)})
     return rows
 

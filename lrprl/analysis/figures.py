@@ -5,10 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
+matplotlib.use("Agg")  # before pyplot: files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 
 def _label(name: str) -> str:
@@ -72,3 +72,18 @@ def importance_over_training_figure(frames, importances: np.ndarray, entities, p
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str) -> None:
+    """A pairwise p-value matrix, each cell written out, ``*`` where p ≤ 0.05."""
+    im = ax.imshow(p, vmin=0, vmax=1, cmap="magma_r")
+    ticks = [_label(n) for n in labels]
+    ax.set_xticks(range(len(labels)), ticks, rotation=45, ha="right")
+    ax.set_yticks(range(len(labels)), ticks)
+    for i in range(len(labels)):
+        for j in range(len(labels)):
+            if i != j and not np.isnan(p[i, j]):
+                text = f"{p[i, j]:.2f}" + ("*" if p[i, j] <= 0.05 else "")
+                ax.text(j, i, text, ha="center", va="center", fontsize=7)
+    ax.set_title(title)
+    ax.figure.colorbar(im, ax=ax, fraction=0.046)

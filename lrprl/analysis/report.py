@@ -14,28 +14,20 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from lrprl.analysis import stats  # noqa: E402
-from lrprl.analysis.collect import collect, write_csv  # noqa: E402
-from lrprl.analysis.figures import bars, heatmap_figure  # noqa: E402
-from lrprl.envs import entity_graph  # noqa: E402
+from lrprl.analysis import stats
+from lrprl.analysis.collect import collect, write_csv
+from lrprl.analysis.figures import bars, heatmap_figure, p_values, plt
+from lrprl.setting import KINDS, Setting
 
 
-def _setting_order(setting: str, env: str | None):
-    """standard, then occlusions in entity order, then blockings in joint order (as the paper)."""
-    kind, _, name = setting.partition(":")
-    try:
-        graph = entity_graph(env)
-        names = graph.entities if kind == "occlude" else graph.action_names
-        index = names.index(name) if name in names else len(names)
-    except ValueError:
-        index = 0
-    return ({"standard": 0, "occlude": 1, "block": 2}.get(kind, 3), index, setting)
+def _robot_order(rows: list[dict]) -> dict[str, list[str]]:
+    """Ablation kind → target names in the robot's order, as the runs recorded them."""
+    for r in rows:
+        if r.get("entities") and r.get("actions"):
+            return {k.name: r[k.recorded] for k in KINDS.values()}
+    return {}
 
 
 def summarise(rows: list[dict], method: str = "welch") -> dict:
@@ -47,7 +39,8 @@ def summarise(rows: list[dict], method: str = "welch") -> dict:
     standard = [r["final_performance"] for r in by_setting.get("standard", [])]
     std_mean = float(np.mean(standard)) if standard else math.nan
     settings = {}
-    for name, runs in sorted(by_setting.items(), key=lambda kv: _setting_order(kv[0], rows[0].get("env"))):
+    order = _robot_order(rows)
+    for name, runs in sorted(by_setting.items(), key=lambda kv: Setting.parse(kv[0]).order(order)):
         finals = [r["final_performance"] for r in runs]
         m, lo, hi = stats.mean_ci(finals)
         curves = [r["eval_curve"] for r in runs if r.get("eval_curve")]
@@ -64,7 +57,7 @@ def summarise(rows: list[dict], method: str = "welch") -> dict:
             "curve": np.mean([c[:n] for c in curves], 0).tolist() if n else [],
         }
     groups = {}
-    for kind in ("occlude", "block"):
+    for kind in KINDS:
         names = (
             ["standard", *(s for s in settings if s.startswith(kind + ":"))] if "standard" in settings else []
         )
@@ -85,8 +78,7 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
         return {}
     out = {}
     for kind, names, imp in (
-        ("occlude", relevance["entities"], relevance["entity_importance"]),
-        ("block", relevance["actions"], relevance["joint_importance"]),
+        (k.name, relevance[k.recorded], relevance[k.importance]) for k in KINDS.values()
     ):
         pairs = [
             (name, imp[i], 1 - summary["settings"][f"{kind}:{name}"]["normalised"])
@@ -107,7 +99,7 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
 def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
     """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
     normalised final performance with 95 % CI, p-value matrix (p ≤ 0.05 marked)."""
-    rows = [k for k in ("occlude", "block") if k in summary["tests"]]
+    rows = [k for k in KINDS if k in summary["tests"]]
     if not rows:
         return
     fig, axes = plt.subplots(len(rows), 3, figsize=(16, 4.6 * len(rows)), squeeze=False)
@@ -115,17 +107,13 @@ def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: 
         names = summary["tests"][kind]["settings"]
         items = [n.partition(":")[2] or "standard" for n in names]
         imp_ax, perf_ax, p_ax = ax_row
+        ablation = KINDS[kind]
         if relevance is not None:
-            labels, key = (
-                (relevance["entities"], "entity_importance")
-                if kind == "occlude"
-                else (relevance["actions"], "joint_importance")
-            )
             bars(
                 imp_ax,
-                labels,
-                relevance[key],
-                title=f"LRP {'entity' if kind == 'occlude' else 'joint'} importance",
+                relevance[ablation.recorded],
+                relevance[ablation.importance],
+                title=f"LRP {ablation.target} importance",
                 ylabel="importance / max",
             )
         else:
@@ -140,27 +128,13 @@ def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: 
             items,
             values,
             err,
-            f"final performance after {'occlusion' if kind == 'occlude' else 'blocking'}",
+            f"final performance after {ablation.label}",
             "relative to standard",
             color="C2",
         )
-        p = np.array(summary["tests"][kind]["p"])
-        im = p_ax.imshow(p, vmin=0, vmax=1, cmap="magma_r")
-        p_ax.set_xticks(range(len(items)), [i.replace("_", " ") for i in items], rotation=45, ha="right")
-        p_ax.set_yticks(range(len(items)), [i.replace("_", " ") for i in items])
-        for i in range(len(items)):
-            for j in range(len(items)):
-                if i != j and not math.isnan(p[i, j]):
-                    p_ax.text(
-                        j,
-                        i,
-                        f"{p[i, j]:.2f}" + ("*" if p[i, j] <= 0.05 else ""),
-                        ha="center",
-                        va="center",
-                        fontsize=7,
-                    )
-        p_ax.set_title(f"p-values ({summary['method']}); * p ≤ 0.05")
-        fig.colorbar(im, ax=p_ax, fraction=0.046)
+        p_values(
+            p_ax, np.array(summary["tests"][kind]["p"]), items, f"p-values ({summary['method']}); * p ≤ 0.05"
+        )
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -188,24 +162,9 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
         f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}.",
         "",
     ]
-    full = {}
     if relevance is not None:
-        heatmap_figure(
-            np.array(relevance["heatmap"]),
-            relevance["actions"],
-            relevance["entities"],
-            out / "heatmap.png",
-            f"{relevance['env']} {relevance['net'].upper()}: LRP relevance (Figure 1)",
-        )
-        md += [
-            "## Explanation (Figure 1)",
-            "",
-            f"From `{relevance_path}` ({len(relevance['per_run'])} seeds × "
-            f"{relevance['episodes']} episodes).",
-            "",
-            "![heatmap](heatmap.png)",
-            "",
-        ]
+        md += _explanation_section(relevance, relevance_path, out)
+    full = {}
     for (env, net), group in sorted(groups.items()):
         summary = summarise(group, method)
         rel = relevance if relevance is not None and relevance.get("env") == env else None
@@ -220,40 +179,66 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
                 for p in summary["problems"]
             ],
         }
-        md += [
-            f"## {env}, {net.upper()} agents",
-            "",
-            "| setting | seeds | final performance (mean) | 95 % CI | relative to standard |",
-            "|---|---|---|---|---|",
-        ]
-        for name, s in summary["settings"].items():
-            md.append(
-                f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} |"
-            )
-        md.append("")
-        for kind, test in summary["tests"].items():
-            md += [
-                f"p-values vs standard ({kind}): "
-                + ", ".join(f"{n} {_fmt(test['p'][0][i])}" for i, n in enumerate(test["settings"]) if i),
-                "",
-            ]
-        for kind, f in faith.items():
-            what = "entities (occlusion)" if kind == "occlude" else "joints (blocking)"
-            md += [
-                f"Faithfulness, {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
-                f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
-                "",
-            ]
-        if (out / f"evaluation_{tag}.png").exists():
-            md += [f"![evaluation](evaluation_{tag}.png)", ""]
-        if summary["problems"] or summary["absent"]:
-            md += ["Runs not in the statistics:", ""]
-            md += [
-                f"- {p.get('setting', '?')} seed {p.get('seed', '?')}: **{p['status']}** — {p.get('error') or ''} (`{p['run_dir']}`)"
-                for p in summary["problems"]
-            ]
-            md += [f"- {a}: **absent** (no job directory)" for a in summary["absent"]]
-            md.append("")
+        md += _group_section(env, net, summary, faith, out / f"evaluation_{tag}.png")
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full
+
+
+def _explanation_section(relevance: dict, relevance_path, out: Path) -> list[str]:
+    """Figure 1 from ``relevance.json``, and its report.md section."""
+    heatmap_figure(
+        np.array(relevance["heatmap"]),
+        relevance["actions"],
+        relevance["entities"],
+        out / "heatmap.png",
+        f"{relevance['env']} {relevance['net'].upper()}: LRP relevance (Figure 1)",
+    )
+    return [
+        "## Explanation (Figure 1)",
+        "",
+        f"From `{relevance_path}` ({len(relevance['per_run'])} seeds × {relevance['episodes']} episodes).",
+        "",
+        "![heatmap](heatmap.png)",
+        "",
+    ]
+
+
+def _group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[str]:
+    """report.md's section of one (env, net) group: the settings table, p-values, faithfulness,
+    the figure and the runs left out."""
+    md = [
+        f"## {env}, {net.upper()} agents",
+        "",
+        "| setting | seeds | final performance (mean) | 95 % CI | relative to standard |",
+        "|---|---|---|---|---|",
+    ]
+    for name, s in summary["settings"].items():
+        md.append(
+            f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} |"
+        )
+    md.append("")
+    for kind, test in summary["tests"].items():
+        md += [
+            f"p-values vs standard ({kind}): "
+            + ", ".join(f"{n} {_fmt(test['p'][0][i])}" for i, n in enumerate(test["settings"]) if i),
+            "",
+        ]
+    for kind, f in faith.items():
+        what = f"{KINDS[kind].target} ({KINDS[kind].label})"  # e.g. "joint (blocking)"
+        md += [
+            f"Faithfulness per {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
+            f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
+            "",
+        ]
+    if figure.exists():
+        md += [f"![evaluation]({figure.name})", ""]
+    if summary["problems"] or summary["absent"]:
+        md += ["Runs not in the statistics:", ""]
+        md += [
+            f"- {p.get('setting', '?')} seed {p.get('seed', '?')}: **{p['status']}** — {p.get('error') or ''} (`{p['run_dir']}`)"
+            for p in summary["problems"]
+        ]
+        md += [f"- {a}: **absent** (no job directory)" for a in summary["absent"]]
+        md.append("")
+    return md

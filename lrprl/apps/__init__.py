@@ -1,1 +1,1 @@
-"""Command-line apps: lrprl-train (Hydra), lrprl-inspect."""
+"""Command-line apps: lrprl-train, lrprl-explain, lrprl-report (Hydra) and lrprl-inspect."""

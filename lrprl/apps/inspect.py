@@ -15,7 +15,7 @@ import json
 import sys
 from collections import Counter
 
-from lrprl.logging import read_log, write_log
+from lrprl.mcap_log import read_log, write_log
 
 
 def summary(path: str) -> str:

@@ -30,13 +30,15 @@ def threads_per_job(hydra_cfg) -> int:
 def main(cfg) -> float:
     import torch
 
-    from lrprl.sac import train  # heavy imports after Hydra has validated the config
+    from lrprl.explain import during_training  # heavy imports after Hydra has validated the config
+    from lrprl.run import plain_config
+    from lrprl.sac import train
 
     hydra_cfg = HydraConfig.get()
     if not cfg.torch_threads and hydra_cfg.mode.name == "MULTIRUN" and threads_per_job(hydra_cfg):
         torch.set_num_threads(threads_per_job(hydra_cfg))
     run_dir = Path(hydra_cfg.runtime.output_dir)
-    result = train(cfg, run_dir)
+    result = train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))
     print(
         f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
         f" -> {run_dir}"

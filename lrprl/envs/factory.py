@@ -16,12 +16,11 @@ from torchrl.envs import (
     default_info_dict_reader,
 )
 
-from lrprl.envs import fetch_reach_joint  # noqa: F401  (registers lrprl/FetchReachJoint-v0)
 from lrprl.envs.entities import EntityGraph, entity_graph, make_gym, robot_spec
-from lrprl.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
+from lrprl.envs.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
+from lrprl.setting import BLOCK_MODES, of_config
 
 OBS_KINDS = ("flat", "graph")
-BLOCK_MODES = ("lock", "lock_at_zero", "zero_torque")
 
 
 def validate(
@@ -39,6 +38,29 @@ def validate(
     if block_mode not in BLOCK_MODES:
         raise ValueError(f"unknown block mode {block_mode!r}; valid: {', '.join(BLOCK_MODES)}")
     return graph, graph.check_entities(occlude), graph.check_joints(block)
+
+
+def env_kwargs(config: dict) -> dict:
+    """Arguments of :func:`make_env` for a run config (its ``env`` group, net and setting);
+    checks every name first."""
+    env = config["env"]
+    kwargs = dict(
+        env=env["name"],
+        obs="graph" if config["net"]["kind"] == "gn" else "flat",
+        max_episode_steps=env["max_episode_steps"],
+        gravity_compensation=env["gravity_compensation"],
+        include_rootx=env["include_rootx"],
+        **of_config(config).env_kwargs(),
+    )
+    validate(
+        kwargs["env"],
+        kwargs["obs"],
+        kwargs.get("occlude", ()),
+        kwargs.get("block", ()),
+        kwargs.get("block_mode", "lock"),
+        kwargs["include_rootx"],
+    )
+    return kwargs
 
 
 def make_env(

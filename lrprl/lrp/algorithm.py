@@ -1,9 +1,10 @@
 """Algorithm 1 of the paper and the importance scores of §3 / Figure 1.
 
-Algorithm 1: run N episodes of the deterministic policy ``a_t = μ(s_t)``; at every step explain
-each action element, ``R^(i)_c += LRP(μ(s_t) ⊙ e_i)``; return ``R^(i)_c / (T × N)`` — here the
-mean over every visited state (episodes may end early). Across seeds the per-seed matrices are
-averaged. All visited states are explained in one batched LRP pass.
+Algorithm 1: run N episodes of the deterministic policy ``a_t = μ(s_t)`` (:func:`rollout_states`);
+at every step explain each action element, ``R^(i)_c += LRP(μ(s_t) ⊙ e_i)``; return
+``R^(i)_c / (T × N)`` — here the mean over every visited state (episodes may end early)
+(:func:`algorithm1`). Across seeds the per-seed matrices are averaged. All visited states are
+explained in one batched LRP pass.
 
 Sign convention (a real choice, see DESIGN.md): ``signed`` (default, as the authors) averages the
 signed relevance and takes magnitudes only when normalising; ``abs`` averages ``|R|`` per step,
@@ -37,11 +38,6 @@ def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
     return torch.cat(runs, 0)
 
 
-def relevance_per_step(lrp: LRP, states) -> torch.Tensor:
-    """``R_t[i, c]`` for every state: ``[T, h, C]`` (lines 4–11 of Algorithm 1, batched)."""
-    return lrp(states).entities
-
-
 def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
     """Line 13: the mean over steps of ``R`` (``sign="abs"``: of ``|R|``)."""
     if sign not in SIGNS:
@@ -49,9 +45,10 @@ def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
     return (per_step.abs() if sign == "abs" else per_step).mean(0)
 
 
-def algorithm1(actor, env, graph, episodes: int, rule=None, sign: str = "signed") -> torch.Tensor:
-    """Algorithm 1 for one trained policy: the ``[h, C]`` relevance matrix."""
-    return average(relevance_per_step(LRP(actor, graph, rule), rollout_states(env, actor, episodes)), sign)
+def algorithm1(actor, graph, states, rule=None, sign: str = "signed", seed_at: str = "mean") -> torch.Tensor:
+    """Algorithm 1 on the states a policy visited (``rollout_states``): the ``[h, C]`` matrix."""
+    lrp = LRP(actor, graph, rule, track_absorbed=False, seed_at=seed_at)
+    return average(lrp(states).entities, sign)
 
 
 def _normalise(v: torch.Tensor) -> torch.Tensor:

@@ -33,6 +33,7 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from lrprl.envs.entities import GOAL, EntityGraph
+from lrprl.envs.transforms import EDGES, GLOBALS, NODES
 from lrprl.lrp.hooks import Recorder
 from lrprl.lrp.rules import Epsilon, aggregation
 from lrprl.nets.builders import GNPolicy, MLPPolicy
@@ -136,7 +137,7 @@ class LRP:
     def _explain(self, td: TensorDictBase) -> Explanation:
         policy = self.policy
         if isinstance(policy, GNPolicy):
-            keys = {"edges": ("graph", "edges"), "nodes": ("graph", "nodes"), "globals": ("graph", "globals")}
+            keys = {"edges": EDGES, "nodes": NODES, "globals": GLOBALS}
         else:
             keys = {"observation": "observation"}
         inputs = [td.get(k) for k in keys.values()]
@@ -197,11 +198,11 @@ class LRP:
         b1, b2 = policy.gn.block1, policy.gn.block2
         r, absorbed = self._linear(rec, "gn.heads.loc", r_loc, absorbed)
         # block 2 has no φu: the heads read [u', ρv→u(V''), ρe→u(E'')]
-        r_u1, r_vbar, r_ebar = _split(r, [b2.global_in, b2.phi_v.out_features, b2.phi_e.out_features])
+        r_u1, r_vbar, r_ebar = r.split([b2.global_in, b2.phi_v.out_features, b2.phi_e.out_features], -1)
         r_e1, r_v1, absorbed = self._block("gn.block2", b2, rec, r_vbar, r_ebar, None, absorbed)
         # block 1, with φu: u' = relu(φu([u, ρv→u(V'), ρe→u(E')]))
         r_cat, absorbed = self._linear(rec, "gn.block1.phi_u", r_u1, absorbed)
-        r_u0, r_vbar, r_ebar = _split(r_cat, [b1.global_in, b1.phi_v.out_features, b1.phi_e.out_features])
+        r_u0, r_vbar, r_ebar = r_cat.split([b1.global_in, b1.phi_v.out_features, b1.phi_e.out_features], -1)
         # what block 2 handed back to block 1's outputs (E', V') joins block 1's own global paths
         r_e0, r_v0, absorbed = self._block("gn.block1", b1, rec, r_vbar, r_ebar, (r_e1, r_v1), absorbed)
         return [r_e0, r_v0, r_u0], absorbed
@@ -217,7 +218,7 @@ class LRP:
         # V' = relu(φv([V, ρin(E'), ρout(E')]))
         hidden = block.phi_e.out_features
         r_cat, absorbed = self._linear(rec, p + "phi_v", r_v, absorbed)
-        r_nodes, r_in, r_outgoing = _split(r_cat, [block.phi_v.in_features - 2 * hidden, hidden, hidden])
+        r_nodes, r_in, r_outgoing = r_cat.split([block.phi_v.in_features - 2 * hidden, hidden, hidden], -1)
         r_in, absorbed = self._aggregate(rec, p + "rho_in", r_in, absorbed)
         r_outgoing, absorbed = self._aggregate(rec, p + "rho_out", r_outgoing, absorbed)
         # E' = relu(φe(E))
@@ -270,7 +271,3 @@ def _accumulate(absorbed, a):
         return absorbed
     extra = tuple(range(absorbed.dim(), a.dim()))  # (an empty batch has no size to infer)
     return absorbed + (a.sum(extra) if extra else a)
-
-
-def _split(r, sizes):
-    return torch.split(r, sizes, dim=-1)

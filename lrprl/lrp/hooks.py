@@ -45,6 +45,3 @@ class Recorder:
         for handle in self._handles:
             handle.remove()
         self._handles.clear()
-
-    def __getitem__(self, name: str) -> torch.Tensor:
-        return self.inputs[name]

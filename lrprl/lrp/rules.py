@@ -124,7 +124,7 @@ class AlphaBeta:
         return _spread(x, r_in, share.sum(-1), self.bias, mask)
 
 
-def ZPlus(bias: str = "absorb") -> AlphaBeta:  # noqa: N802  (a rule, named as in the literature)
+def ZPlus(bias: str = "absorb") -> AlphaBeta:  # a rule, named as in the literature
     """The z⁺-rule: only positive contributions, ``R_i = Σ_j z_ij⁺ / z_j⁺ · R_j``."""
     return AlphaBeta(1.0, 0.0, bias=bias)
 

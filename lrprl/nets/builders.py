@@ -13,8 +13,8 @@ from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 
 from lrprl.envs.entities import EntityGraph
+from lrprl.envs.transforms import EDGES, GLOBALS, NODES
 from lrprl.nets.gn import GraphNetwork
-from lrprl.transforms import EDGES, GLOBALS, NODES
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 GRAPH_KEYS = [EDGES, NODES, GLOBALS]
@@ -92,27 +92,42 @@ def gn_of(graph: EntityGraph, heads: dict[str, int], hidden) -> GraphNetwork:
     )
 
 
-def build_actor_critic(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), mlp=(256, 256)):
-    """Return ``(actor, qvalue)``: a ``ProbabilisticActor`` (TanhNormal) and a Q ``TensorDictModule``.
+def _obs_keys(net: str) -> list:
+    if net not in ("gn", "mlp"):
+        raise ValueError(f"unknown net {net!r}; valid: gn, mlp")
+    return GRAPH_KEYS if net == "gn" else ["observation"]
+
+
+def build_actor(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), mlp=(256, 256)):
+    """A TorchRL ``ProbabilisticActor`` (TanhNormal) around a GN or MLP policy.
 
     ``net="gn"`` reads the ``"graph"`` keys, ``net="mlp"`` reads ``"observation"``.
     """
-    n_actions = action_spec.shape[-1]
-    if net == "gn":
-        policy, q = GNPolicy(graph, n_actions, hidden), GNQValue(graph, n_actions, hidden, mlp=mlp)
-        obs_keys = GRAPH_KEYS
-    elif net == "mlp":
-        policy, q = MLPPolicy(graph.obs_dim, n_actions, mlp), MLPQValue(graph.obs_dim, n_actions, mlp)
-        obs_keys = ["observation"]
-    else:
-        raise ValueError(f"unknown net {net!r}; valid: gn, mlp")
-    actor = ProbabilisticActor(
-        TensorDictModule(policy, in_keys=obs_keys, out_keys=["loc", "scale"]),
+    keys, n_actions = _obs_keys(net), action_spec.shape[-1]
+    policy = GNPolicy(graph, n_actions, hidden) if net == "gn" else MLPPolicy(graph.obs_dim, n_actions, mlp)
+    return ProbabilisticActor(
+        TensorDictModule(policy, in_keys=keys, out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],
         spec=action_spec,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=False,
     )
-    qvalue = TensorDictModule(q, in_keys=[*obs_keys, "action"], out_keys=["state_action_value"])
-    return actor, qvalue
+
+
+def build_qvalue(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), mlp=(256, 256)):
+    """A Q ``TensorDictModule`` writing ``state_action_value`` (GN → 64-d global → MLP, or MLP)."""
+    keys, n_actions = _obs_keys(net), action_spec.shape[-1]
+    q = (
+        GNQValue(graph, n_actions, hidden, mlp=mlp)
+        if net == "gn"
+        else MLPQValue(graph.obs_dim, n_actions, mlp)
+    )
+    return TensorDictModule(q, in_keys=[*keys, "action"], out_keys=["state_action_value"])
+
+
+def build_actor_critic(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), mlp=(256, 256)):
+    """``(actor, qvalue)``: :func:`build_actor` and :func:`build_qvalue`."""
+    return build_actor(net, graph, action_spec, hidden, mlp), build_qvalue(
+        net, graph, action_spec, hidden, mlp
+    )

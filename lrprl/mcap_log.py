@@ -13,8 +13,9 @@ import json
 import os
 import time
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, BinaryIO
 
 from mcap.records import Channel, Footer, Message, Metadata, Schema
@@ -37,7 +38,7 @@ class McapWriter:
         self, path: str | os.PathLike, metadata: Mapping[str, Mapping[str, str]] = (), flush_every_s=2.0
     ):
         self.path = os.fspath(path)
-        self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 (closed in close())
+        self._file: BinaryIO = open(self.path, "wb")  # closed in close()
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="lrprl")
         self._channels: dict[str, int] = {}
@@ -149,6 +150,27 @@ def write_log(
     return writer
 
 
+def rewrite_log(
+    path, keep: Callable[[str, dict], bool] | None = None, metadata: Mapping | None = None
+) -> tuple[McapWriter, LogContents]:
+    """Replace the log at ``path`` by its readable messages that ``keep(topic, message)`` accepts,
+    with ``metadata`` merged into its metadata: ``(open writer to append to, the old contents)``.
+
+    Crash-safe: the old log is moved to ``prev-<name>`` first and removed only once the copy is
+    flushed; after an interrupted rewrite the ``prev-`` file is the source again.
+    """
+    path = Path(path)
+    prev = path.with_name("prev-" + path.name)
+    if not prev.exists():
+        os.replace(path, prev)
+    old = read_log(prev)
+    kept = [m for m in old.messages if keep is None or keep(m[0], m[2])]
+    writer = write_log(path, replace(old, metadata={**old.metadata, **dict(metadata or {})}), kept)
+    writer.flush()
+    prev.unlink()
+    return writer, old
+
+
 class MCAPLogger(Logger):
     """A TorchRL ``Logger`` writing to :class:`McapWriter`.
 
@@ -175,15 +197,6 @@ class MCAPLogger(Logger):
         for topic, values in by_topic.items():
             self._writer.log("/" + topic, {"frame": step, **values})
         return metrics
-
-    def log_hparams(self, cfg) -> None:
-        self._writer._writer.add_metadata("hparams", {"json": json.dumps(_plain(dict(cfg)), default=str)})
-
-    def log_video(self, name, video, step=None, **kwargs):
-        raise NotImplementedError("MCAPLogger does not store videos")
-
-    def log_histogram(self, name, data, **kwargs):
-        self.log_metrics({name: _plain(data)}, kwargs.get("step"))
 
     def __repr__(self) -> str:
         return f"MCAPLogger({self._writer.path})"

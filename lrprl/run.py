@@ -1,0 +1,111 @@
+"""The run directory: one contract shared by every app (train writes it; explain, report and the
+sweep validator read it).
+
+::
+
+    <run>/result.json    status (running | done | diverged | failed), final_performance,
+                         final_success, eval_curve, frames, config_hash, config, and the robot's
+                         entity and action names in the paper's order
+    <run>/run.mcap       the MCAP log (lrprl.mcap_log)
+    <run>/checkpoints/   the newest two checkpoints (lrprl.checkpoint)
+    <run>/.hydra/        Hydra's record of the resolved config
+
+Runs live at ``<root>/<env>/<net>/<setting tag>/seed<k>`` (:func:`run_path`), so relaunching a
+command finds its run again. Pure Python: no torch, no MuJoCo.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from lrprl.setting import of_config
+
+RESULT = "result.json"
+LOG = "run.mcap"
+CHECKPOINTS = "checkpoints"
+STATUSES = ("running", "done", "diverged", "failed")
+UNHASHED = ("progress",)  # config fields that do not change the result
+
+
+class RunDirConflict(RuntimeError):
+    """A run directory already holds a run with another config."""
+
+
+def plain_config(cfg) -> dict:
+    """The resolved config as plain JSON-able data (enums as their names)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True, throw_on_missing=True)
+    return dict(cfg)
+
+
+def config_hash(config: dict) -> str:
+    """sha256 of the config minus :data:`UNHASHED` fields, 16 hex digits."""
+    relevant = {k: v for k, v in config.items() if k not in UNHASHED}
+    return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_path(env: str, net: str, setting_tag: str, seed: int) -> str:
+    """``<env>/<net>/<setting tag>/seed<seed>``: where a run lives inside runs/ or a sweep."""
+    return f"{env}/{net}/{setting_tag}/seed{seed}"
+
+
+def run_path_of(config: dict) -> str:
+    return run_path(config["env"]["name"], config["net"]["kind"], of_config(config).tag, config["seed"])
+
+
+def read_result(run_dir) -> dict | None:
+    """The run's ``result.json``, or None if it is absent or unreadable."""
+    try:
+        return json.loads((Path(run_dir) / RESULT).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def write_result(run_dir, result: dict) -> None:
+    """Replace ``result.json`` atomically."""
+    run_dir = Path(run_dir)
+    tmp = run_dir / (RESULT + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, run_dir / RESULT)
+
+
+def check(run_dir, chash: str) -> dict | None:
+    """The previous result of ``run_dir`` if it was made with the same config hash (None if
+    there is none); :class:`RunDirConflict` if it holds another config."""
+    previous = read_result(run_dir)
+    if previous and previous.get("config_hash") not in (None, chash):
+        raise RunDirConflict(
+            f"{run_dir} already holds a run with a different config (hash {previous['config_hash']} != {chash}); "
+            "refusing to mix them. Use another run directory, e.g. for a sweep over other keys "
+            "hydra.sweep.subdir='${hydra.job.override_dirname}'"
+        )
+    return previous
+
+
+def find_runs(paths) -> list[Path]:
+    """Run directories (holding ``result.json``) at or below each path, sorted."""
+    found = set()
+    for p in map(Path, paths):
+        if (p / RESULT).is_file():
+            found.add(p)
+        elif p.is_dir():
+            found.update(r.parent for r in p.rglob(RESULT))
+        else:
+            raise FileNotFoundError(f"{p}: no such run or sweep directory")
+    return sorted(found)
+
+
+def started_runs(root: Path) -> list[Path]:
+    """Run directories Hydra created below ``root`` that never wrote a ``result.json`` (killed,
+    or failed before training): those whose ``.hydra/config.yaml`` is a training config."""
+    out = []
+    for cfg_path in sorted(Path(root).rglob(".hydra/config.yaml")):
+        run_dir = cfg_path.parent.parent
+        if not (run_dir / RESULT).is_file():
+            out.append(run_dir)
+    return out

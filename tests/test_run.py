@@ -1,0 +1,124 @@
+"""The run directory contract and collecting runs, on hand-made directories."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from lrprl import run
+from lrprl.analysis.collect import collect
+from lrprl.analysis.report import faithfulness, summarise
+
+pytestmark = pytest.mark.fast
+
+
+def config(seed=0, setting="", net="mlp"):
+    return {
+        "env": {"name": "fetch_reach"},
+        "net": {"kind": net},
+        "ablation": {"kind": "standard", "entities": [], "joints": [], "mode": "lock"},
+        "setting": setting,
+        "seed": seed,
+        "budget": {"total_frames": 10},
+        "progress": True,
+    }
+
+
+def done_run(root, seed, setting, final, entities=("a", "b", "goal"), actions=("a", "b")):
+    cfg = config(seed, setting)
+    d = root / run.run_path_of(cfg)
+    d.mkdir(parents=True)
+    run.write_result(
+        d,
+        {
+            "status": "done",
+            "config": cfg,
+            "config_hash": run.config_hash(cfg),
+            "final_performance": final,
+            "eval_curve": [{"frame": 1, "return": final}],
+            "entities": list(entities),
+            "actions": list(actions),
+        },
+    )
+    return d
+
+
+def test_config_hash_ignores_the_progress_bar_only():
+    a, b = config(), config()
+    b["progress"] = False
+    assert run.config_hash(a) == run.config_hash(b) and len(run.config_hash(a)) == 16
+    assert run.config_hash(a) != run.config_hash(config(seed=1))
+
+
+def test_run_paths_and_the_conflict_rule(tmp_path):
+    assert run.run_path_of(config(3, "block:elbow_flex")) == "fetch_reach/mlp/block-lock-elbow_flex/seed3"
+    assert run.run_path_of(config()) == "fetch_reach/mlp/standard/seed0"
+    d = done_run(tmp_path, 0, "", -5.0)
+    assert run.check(d, run.config_hash(config()))["final_performance"] == -5.0
+    assert run.check(tmp_path / "empty", "x") is None
+    with pytest.raises(run.RunDirConflict, match="different config"):
+        run.check(d, run.config_hash(config(seed=1)))
+    (d / run.RESULT).write_text("{not json")
+    assert run.read_result(d) is None and not list(d.glob("*.tmp"))
+
+
+def test_find_and_collect_runs_in_every_state(tmp_path):
+    done_run(tmp_path, 0, "", -5.0)
+    done_run(tmp_path, 1, "occlude:goal", -9.0)
+    killed = tmp_path / "fetch_reach/mlp/standard/seed1"
+    (killed / ".hydra").mkdir(parents=True)
+    (killed / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config(1)))
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / run.RESULT).write_text("[1, 2]")
+    assert run.find_runs([tmp_path]) == sorted(
+        [broken, *(p.parent for p in tmp_path.rglob("seed*/result.json"))]
+    )
+    assert run.started_runs(tmp_path) == [killed]
+    rows = {r["run_dir"]: r for r in collect([tmp_path])}
+    assert rows[str(killed)]["status"] == "missing" and rows[str(broken)]["status"] == "unreadable"
+    goal = rows[str(tmp_path / "fetch_reach/mlp/occlude-goal/seed1")]
+    assert (goal["setting"], goal["kind"], goal["target"], goal["status"]) == (
+        "occlude:goal",
+        "occlude",
+        "goal",
+        "done",
+    )
+    with pytest.raises(FileNotFoundError):
+        run.find_runs([tmp_path / "nowhere"])
+
+
+def test_summary_order_and_faithfulness_on_fixed_numbers(tmp_path):
+    finals = {
+        "standard": [-4.0, -5.0, -6.0],
+        "occlude:goal": [-10.0, -11.0, -12.0],
+        "occlude:b": [-8.0, -9.0, -10.0],
+        "occlude:a": [-5.0, -6.0, -7.0],
+    }
+    for setting, values in finals.items():
+        for seed, v in enumerate(values):
+            done_run(tmp_path, seed, "" if setting == "standard" else setting, v)
+    summary = summarise(collect([tmp_path]))
+    # the robot's recorded order (a before b), not the alphabet of the setting names
+    assert list(summary["settings"]) == ["standard", "occlude:a", "occlude:b", "occlude:goal"]
+    a = summary["settings"]["occlude:a"]
+    assert a["mean"] == pytest.approx(-6.0) and a["normalised"] == pytest.approx(1 - 1.0 / 5.0)
+    assert summary["settings"]["occlude:b"]["normalised"] == pytest.approx(1 - 4.0 / 5.0)
+    relevance = {
+        "entities": ["a", "b", "goal"],
+        "entity_importance": [0.2, 1.0, 0.5],
+        "actions": [],
+        "joint_importance": [],
+    }
+    faith = faithfulness(summary, relevance)["occlude"]
+    assert faith["items"] == ["a", "b", "goal"] and faith["drop"] == pytest.approx([0.2, 0.8, 1.2])
+    assert faith["spearman"] == pytest.approx(0.5) and faith["n"] == 3  # ranks (1, 3, 2) vs (1, 2, 3)
+
+
+def test_the_report_app_imports_neither_torch_nor_mujoco():
+    code = "import sys, lrprl.apps.report; print(sorted(m for m in ('torch', 'mujoco') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.replace("'", '"')) == []
