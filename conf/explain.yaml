@@ -3,6 +3,7 @@
 #   lrprl-explain runs=[runs/fetch_reach/gn/standard/seed0] rule.name=zplus sign=abs
 defaults:
   - explain_schema
+  - override hydra/job_logging: stdout   # no log file: lrprl writes only into `out`
   - _self_
 
 runs: []
@@ -13,8 +14,9 @@ log_to_runs: true
 training: true
 out: null
 
-hydra:
+hydra:   # lrprl writes only into `out`: nothing is created before the inputs are checked
   run:
-    dir: ${lrprl.explain_dir:${out},${runs}}
+    dir: .
+  output_subdir: null
   job:
     chdir: false

@@ -2,6 +2,7 @@
 #   lrprl-report sweeps=[multirun/fetch_reach_evaluation] relevance=multirun/fetch_reach_explanation/explain/relevance.json
 defaults:
   - report_schema
+  - override hydra/job_logging: stdout   # no log file: lrprl writes only into `out`
   - _self_
 
 sweeps: []
@@ -9,8 +10,9 @@ relevance: null     # a relevance.json from lrprl-explain (importance bars and f
 test: welch         # welch (per-seed final performance) | student_curves (the authors')
 out: null           # default: <first sweep>/report
 
-hydra:
+hydra:   # lrprl writes only into `out`: nothing is created before the inputs are checked
   run:
-    dir: ${lrprl.report_dir:${out},${sweeps}}
+    dir: .
+  output_subdir: null
   job:
     chdir: false

@@ -1,8 +1,9 @@
 """Atomic checkpoints of a training run.
 
 Layout under ``<run>/checkpoints/``: one folder per checkpoint, named by its frame count, holding
-``state.pt`` (networks, optimiser, log-alpha, RNG, counters) and ``replay.pt`` (the filled part
-of the replay buffer, oldest transition first), both loaded with ``weights_only=True``. A checkpoint is written into a temporary
+``state.pt`` (networks, optimiser, log-alpha, every RNG, counters, the config hash, the training
+env's full state and the collector's carried step) and ``replay.pt`` (the filled part of the
+replay buffer in storage order, with the writer's cursor), both loaded with ``weights_only=True``. A checkpoint is written into a temporary
 folder and renamed into place, then ``latest.json`` is replaced atomically, then older folders
 are removed, keeping the newest ``KEEP`` — a kill at any moment leaves the previous checkpoint
 intact, and a corrupt newest checkpoint falls back to the one before it (:func:`restore`).
@@ -25,17 +26,29 @@ class CheckpointError(RuntimeError):
     pass
 
 
-def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer) -> Path:
+def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer, config_hash: str | None = None) -> Path:
+    """Write a checkpoint atomically (module docstring); ``latest.json`` records ``config_hash``.
+
+    A write that fails (a full disk) removes its temporary folder and raises
+    :class:`CheckpointError` naming the previous checkpoint, which stays intact."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     tmp = ckpt_dir / f".tmp-{frames}"
     shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    torch.save(state, tmp / "state.pt")
-    _save_buffer(replay_buffer, tmp / "replay.pt")
+    try:
+        tmp.mkdir()
+        torch.save(state, tmp / "state.pt")
+        _save_buffer(replay_buffer, tmp / "replay.pt")
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        previous = latest(ckpt_dir)
+        raise CheckpointError(
+            f"could not write the checkpoint at frame {frames} ({e.strerror or e}); temporary files removed, "
+            f"the last good checkpoint is {previous or 'none'}"
+        ) from e
     final = ckpt_dir / f"{frames:012d}"
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
-    _write_json_atomic(ckpt_dir / LATEST, {"frames": frames, "path": final.name})
+    _write_json_atomic(ckpt_dir / LATEST, {"frames": frames, "path": final.name, "config_hash": config_hash})
     for old in _complete(ckpt_dir)[:-KEEP]:
         shutil.rmtree(old, ignore_errors=True)
     for tmp_left in ckpt_dir.glob(".tmp-*"):
@@ -112,15 +125,11 @@ def load(folder: Path, replay_buffer) -> dict:
 
 
 def _save_buffer(buffer, path: Path) -> None:
-    """Save only the filled transitions, oldest first (so re-adding them restores the ring order)."""
+    """The filled transitions in storage order and the writer's cursor: the restored buffer is
+    the same ring, so the same indices sample the same transitions (a bitwise resume)."""
     n = len(buffer)
-    if n == 0:
-        torch.save({"n": 0}, path)
-        return
-    data = buffer.storage.get(torch.arange(n))
-    if n == buffer.storage.max_size:  # full ring: the next write (the oldest) is at write_count % n
-        data = data.roll(-(buffer.write_count % n), dims=0)
-    torch.save({"n": n, "data": data.to_dict()}, path)
+    data = buffer.storage.get(torch.arange(n)).to_dict() if n else None
+    torch.save({"n": n, "data": data, "writer": buffer.writer.state_dict()}, path)
 
 
 def _load_buffer(buffer, path: Path) -> None:
@@ -129,3 +138,5 @@ def _load_buffer(buffer, path: Path) -> None:
     saved = torch.load(path, weights_only=True, map_location="cpu")
     if saved["n"]:
         buffer.extend(TensorDict(saved["data"], batch_size=[saved["n"]]).to(buffer.storage.device))
+    if "writer" in saved:  # (older checkpoints stored the ring oldest first, without a cursor)
+        buffer.writer.load_state_dict(saved["writer"])

@@ -162,7 +162,9 @@ def report_dir(out, sweeps) -> str:
         return str(out)
     if sweeps:
         return f"{sweeps[0]}/report"
-    raise ValueError("lrprl-report needs sweeps=[DIR,...]")
+    raise ValueError(
+        "no sweep given; usage: lrprl-report sweeps=[DIR,...] [relevance=FILE] [test=welch] [out=DIR]"
+    )
 
 
 def explain_dir(out, runs) -> str:
@@ -171,7 +173,9 @@ def explain_dir(out, runs) -> str:
         return str(out)
     if runs:
         return f"{runs[0]}/explain"
-    raise ValueError("lrprl-explain needs runs=[DIR,...] (run or sweep directories)")
+    raise ValueError(
+        "lrprl-explain needs runs=[DIR,...]; usage: lrprl-explain runs=[DIR,...] (run or sweep directories) [episodes=20] [out=DIR]"
+    )
 
 
 def _plain(value):
@@ -202,6 +206,43 @@ def all_settings(env: str, mode: str = "lock") -> str:
     return ",".join(str(s) for s in settings_of(entity_graph(env), mode))
 
 
+def check_train(config: dict) -> None:
+    """Ranges the schema's types cannot express; a ``ValueError`` naming the first bad value."""
+    b, sac, net, env = config["budget"], config["sac"], config["net"], config["env"]
+    rules = [
+        (b["total_frames"] >= 1, "budget.total_frames must be >= 1"),
+        (
+            1 <= b["frames_per_batch"] <= b["total_frames"],
+            "budget.frames_per_batch must be in [1, budget.total_frames]",
+        ),
+        (b["init_random_frames"] >= 0, "budget.init_random_frames must be >= 0"),
+        (
+            b["eval_every"] >= 0 and b["checkpoint_every"] >= 0,
+            "budget.eval_every and checkpoint_every must be >= 0",
+        ),
+        (b["eval_episodes"] >= 1, "budget.eval_episodes must be >= 1"),
+        (b["final_k"] >= 1, "budget.final_k must be >= 1"),
+        (
+            env["max_episode_steps"] is None or env["max_episode_steps"] >= 1,
+            "env.max_episode_steps must be >= 1 (or null)",
+        ),
+        (sac["batch_size"] >= 1, "sac.batch_size must be >= 1"),
+        (sac["buffer_size"] >= sac["batch_size"], "sac.buffer_size must be >= sac.batch_size"),
+        (sac["lr"] > 0, "sac.lr must be > 0"),
+        (0 < sac["gamma"] <= 1 and 0 < sac["tau"] <= 1, "sac.gamma and sac.tau must be in (0, 1]"),
+        (sac["utd"] > 0 and sac["alpha_init"] > 0, "sac.utd and sac.alpha_init must be > 0"),
+        (
+            len(net["gn_hidden"]) == 2 and min(net["gn_hidden"]) >= 1,
+            "net.gn_hidden must be two widths >= 1, e.g. [256,128]",
+        ),
+        (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
+        (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
+    ]
+    for ok, message in rules:
+        if not ok:
+            raise ValueError(message)
+
+
 def register() -> None:
     """Register the schemas (``train_schema``, ``explain_schema``) and the resolvers used in ``conf/``."""
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
@@ -212,5 +253,3 @@ def register() -> None:
     OmegaConf.register_new_resolver("lrprl.setting_tag", setting_tag, replace=True)
     OmegaConf.register_new_resolver("lrprl.run_path", run_dir, replace=True)
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
-    OmegaConf.register_new_resolver("lrprl.explain_dir", explain_dir, replace=True)
-    OmegaConf.register_new_resolver("lrprl.report_dir", report_dir, replace=True)

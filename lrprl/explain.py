@@ -113,9 +113,9 @@ def explain(
 ) -> dict:
     """Explain every run found under ``runs``; write relevance.json/.npz and the figures in ``out``."""
     rule = rule or make_rule("epsilon")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)  # only once there is something to write
     report = _relevance_report(matrices, infos, skipped)
     report.update(
         rule=vars(rule) | {"name": type(rule).__name__}, sign=sign, seed_at=seed_at, episodes=episodes

@@ -16,9 +16,13 @@ command finds its run again. Pure Python: no torch, no MuJoCo.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+import socket
+import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from lrprl.setting import of_config
@@ -26,12 +30,47 @@ from lrprl.setting import of_config
 RESULT = "result.json"
 LOG = "run.mcap"
 CHECKPOINTS = "checkpoints"
+LOCK = ".lock"
 STATUSES = ("running", "done", "diverged", "failed")
 UNHASHED = ("progress",)  # config fields that do not change the result
 
 
 class RunDirConflict(RuntimeError):
     """A run directory already holds a run with another config."""
+
+
+class RunLocked(RuntimeError):
+    """Another trainer holds the run directory."""
+
+
+@contextmanager
+def lock(run_dir):
+    """Hold ``<run>/.lock`` (an exclusive ``flock``) while training; the file names the holder.
+
+    The kernel releases the lock when its process dies, however it dies, so a relaunch after a
+    kill or a crash takes it over; a second trainer while the first lives gets
+    :class:`RunLocked` and must touch nothing. On a shared filesystem the lock is as good as its
+    ``flock`` (NFSv4 and Lustre with ``flock`` mounted: across hosts; otherwise per host).
+    """
+    path = Path(run_dir) / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = path.read_text().strip() or "another process"
+        os.close(fd)
+        raise RunLocked(f"{run_dir} is being trained by {holder}; not starting a second trainer") from None
+    try:
+        os.ftruncate(fd, 0)
+        holder = {
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "since": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+        os.write(fd, json.dumps(holder).encode())
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def plain_config(cfg) -> dict:
@@ -74,17 +113,59 @@ def write_result(run_dir, result: dict) -> None:
     os.replace(tmp, run_dir / RESULT)
 
 
+def checkpoint_hash(run_dir) -> str | None:
+    """The config hash the run's checkpoints were made with (``checkpoints/latest.json``)."""
+    try:
+        return json.loads((Path(run_dir) / CHECKPOINTS / "latest.json").read_text()).get("config_hash")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def has_checkpoints(run_dir) -> bool:
+    return any((Path(run_dir) / CHECKPOINTS).glob("*/state.pt"))
+
+
 def check(run_dir, chash: str) -> dict | None:
-    """The previous result of ``run_dir`` if it was made with the same config hash (None if
-    there is none); :class:`RunDirConflict` if it holds another config."""
+    """The previous result of ``run_dir`` if it was made with the same config hash (None if there
+    is none, or if it failed before its first checkpoint: nothing to protect then);
+    :class:`RunDirConflict` if its result or its checkpoints (a killed run) hold another config."""
+    made_with = checkpoint_hash(run_dir)
+    if made_with not in (None, chash):
+        raise RunDirConflict(
+            f"{run_dir} holds checkpoints of a run with a different config (hash {made_with} != {chash}); "
+            "refusing to resume it with another. Use another run directory, or delete this one"
+        )
     previous = read_result(run_dir)
     if previous and previous.get("config_hash") not in (None, chash):
+        if previous.get("status") == "failed" and not has_checkpoints(run_dir):
+            return None
         raise RunDirConflict(
             f"{run_dir} already holds a run with a different config (hash {previous['config_hash']} != {chash}); "
             "refusing to mix them. Use another run directory, e.g. for a sweep over other keys "
             "hydra.sweep.subdir='${hydra.job.override_dirname}'"
         )
     return previous
+
+
+def mismatch(run_dir, result: dict) -> str | None:
+    """Why ``result`` does not belong in ``run_dir`` (None if it does): its config hash must be
+    its config's, and it must be the config Hydra launched there (``.hydra/config.yaml``)."""
+    config = result.get("config") or {}
+    if result.get("config_hash") not in (None, config_hash(config)):
+        return "result.json's config hash does not match its config"
+    launched = Path(run_dir) / ".hydra" / "config.yaml"
+    if launched.is_file():
+        import yaml
+
+        try:
+            hydra_config = yaml.safe_load(launched.read_text()) or {}
+        except yaml.YAMLError as e:
+            return f"unreadable .hydra/config.yaml ({e})"
+        keys = ("seed", "setting", "ablation", "env", "net", "budget", "sac")
+        differ = [k for k in keys if k in hydra_config and hydra_config[k] != config.get(k)]
+        if differ:
+            return f"the job launched here ({', '.join(differ)} differ) is not the run in result.json: a conflicting run"
+    return None
 
 
 def find_runs(paths) -> list[Path]:

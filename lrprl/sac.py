@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
@@ -34,7 +35,8 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm import tqdm
 
 from lrprl import checkpoint, run
-from lrprl.envs import entity_graph, env_kwargs, make_env
+from lrprl.config import check_train
+from lrprl.envs import entity_graph, env_kwargs, make_env, snapshot
 from lrprl.lrp.algorithm import rollout_states
 from lrprl.mcap_log import MCAPLogger, McapWriter, rewrite_log
 from lrprl.nets import build_actor_critic
@@ -48,9 +50,19 @@ class DivergedError(FloatingPointError):
 
 
 def resolve_device(name: str) -> torch.device:
+    """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N``; ``ValueError`` for a device
+    this machine does not have."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N") from None
+    if device.type == "cuda" and (device.index or 0) >= torch.cuda.device_count():
+        raise ValueError(f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)")
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"unsupported device {name!r}; valid: auto, cpu, cuda, cuda:N")
+    return device
 
 
 @dataclass
@@ -159,62 +171,91 @@ def train(cfg, run_dir, on_eval: list[OnEval] = ()) -> dict:
     again; ``on_eval`` callbacks run after every evaluation.
     """
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
     config = run.plain_config(cfg)
-    chash = run.config_hash(config)
-    previous = run.check(run_dir, chash)
-    if previous and previous.get("status") == "done":
-        return previous
-    env_kwargs(config)  # a bad name is a clear error before anything is written
+    check_train(config)  # bad input is a clear error before anything is written
+    env_kwargs(config)
+    device = resolve_device(config["device"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with run.lock(run_dir):  # one trainer per run directory
+        chash = run.config_hash(config)
+        previous = run.check(run_dir, chash)
+        if previous and previous.get("status") == "done":
+            return previous
+        return _train(config, chash, run_dir, device, list(on_eval))
+
+
+def _train(config: dict, chash: str, run_dir: Path, device, on_eval) -> dict:
     graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
     result = {"status": "running", "config_hash": chash, "config": config}
     result.update(entities=list(graph.entities), actions=list(graph.action_names))
     progress, writer = Progress(), None
+    final_k = config["budget"]["final_k"]
     try:
         if config["torch_threads"]:
             torch.set_num_threads(config["torch_threads"])
-        device = resolve_device(config["device"])
         torch.manual_seed(config["seed"])
         agent = build(config, device)
-        progress, resumed = _restore(agent, run_dir)
-        writer = _open_log(run_dir, config, chash, progress.frames, resumed)
-        _loop(agent, config, progress, writer, run_dir, list(on_eval), device)
-        result.update(status="done", **progress.summary(config["budget"]["final_k"]))
+        progress, state, skipped = _restore(agent, run_dir)
+        writer = _open_log(run_dir, config, chash, progress.frames, skipped)
+        _loop(agent, config, chash, progress, state, writer, run_dir, on_eval, device)
+        result.update(status="done", **progress.summary(final_k))
     except DivergedError as e:
-        result.update(status="diverged", error=str(e), **progress.summary(config["budget"]["final_k"]))
+        result.update(status="diverged", error=str(e), **progress.summary(final_k))
     except BaseException as e:
-        summary = progress.summary(config["budget"]["final_k"])
-        result.update(status="failed", error=f"{type(e).__name__}: {e}", **summary)
+        result.update(status="failed", error=f"{type(e).__name__}: {e}", **progress.summary(final_k))
         raise
     finally:
         if writer is not None:
             writer.close()
-        run.write_result(run_dir, result)
+        _write_result(run_dir, result)
     return result
 
 
-def _restore(agent: Agent, run_dir: Path) -> tuple[Progress, list[str] | None]:
-    """Load the newest readable checkpoint into ``agent``: ``(progress, skipped checkpoints)``;
-    ``(Progress(), None)`` for a fresh run."""
+def _write_result(run_dir: Path, result: dict) -> None:
+    try:
+        run.write_result(run_dir, result)
+    except OSError as e:  # a full disk must not hide why the run ended
+        (run_dir / (run.RESULT + ".tmp")).unlink(missing_ok=True)
+        print(
+            f"lrprl: could not write {run_dir / run.RESULT} ({e}); status was {result['status']}",
+            file=sys.stderr,
+        )
+
+
+def _restore(agent: Agent, run_dir: Path) -> tuple[Progress, dict | None, list[str] | None]:
+    """Load the newest readable checkpoint into ``agent``: ``(progress, its state, skipped
+    checkpoints)``; ``(Progress(), None, None)`` for a fresh run."""
     restored = checkpoint.restore(run_dir / run.CHECKPOINTS, agent.buffer)
     if restored is None:
-        return Progress(), None
+        return Progress(), None, None
     _, state, skipped = restored
     agent.loss.load_state_dict(state["loss"])
     agent.optimizer.load_state_dict(state["optimizer"])
-    torch.set_rng_state(state["torch_rng"])
-    return Progress(**state["progress"]), skipped
+    return Progress(**state["progress"]), state, skipped
 
 
-def _checkpoint(agent: Agent, progress: Progress, writer: McapWriter, run_dir: Path) -> None:
+def _checkpoint(agent: Agent, collector, progress: Progress, writer, run_dir: Path, chash: str) -> None:
+    """Everything a resumed run needs to continue exactly as this one will (checkpoint.py)."""
     writer.flush()  # everything logged so far survives with the checkpoint
     state = {
         "loss": agent.loss.state_dict(),
         "optimizer": agent.optimizer.state_dict(),
         "torch_rng": torch.get_rng_state(),
         "progress": vars(progress),
+        "config_hash": chash,
+        "env": snapshot.snapshot(agent.env),
+        "carrier": collector._carrier.to_dict(),  # the step in progress: observation, counters, done
     }
-    checkpoint.save(run_dir / run.CHECKPOINTS, progress.frames, state, agent.buffer)
+    checkpoint.save(run_dir / run.CHECKPOINTS, progress.frames, state, agent.buffer, chash)
+
+
+def _resume_collector(agent: Agent, collector, state: dict) -> None:
+    """Put the env, the collector's carried step and the RNG back where the checkpoint left them
+    (building the collector reset the env and ran the policy once)."""
+    if "env" in state:  # (older checkpoints: the env restarts with a fresh episode)
+        snapshot.restore(agent.env, state["env"])
+        collector._carrier.update(TensorDict(state["carrier"], batch_size=collector._carrier.batch_size))
+    torch.set_rng_state(state["torch_rng"])
 
 
 def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed) -> McapWriter:
@@ -235,11 +276,10 @@ def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed) -> 
     return writer
 
 
-def _loop(agent, config, progress: Progress, writer, run_dir, on_eval, device) -> None:
+def _loop(agent, config, chash, progress: Progress, state, writer, run_dir, on_eval, device) -> None:
     """Collect → store → update → evaluate → checkpoint until ``total_frames``."""
     budget, frames = config["budget"], progress.frames
     agent.env.set_seed(config["seed"] + frames)
-    agent.eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + frames)
     if budget["total_frames"] <= frames:
         return
     collector = Collector(
@@ -251,6 +291,8 @@ def _loop(agent, config, progress: Progress, writer, run_dir, on_eval, device) -
         device=device,
         auto_register_policy_transforms=False,  # the policies are feed-forward
     )
+    if state is not None:
+        _resume_collector(agent, collector, state)
     logger = MCAPLogger(writer)
     bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
     tick = (time.perf_counter(), frames)
@@ -264,7 +306,7 @@ def _loop(agent, config, progress: Progress, writer, run_dir, on_eval, device) -
                 _crossed(before, progress.frames, budget["eval_every"])
                 or progress.frames >= budget["total_frames"]
             ):
-                ev = _evaluate(agent, budget["eval_episodes"], progress, logger, writer, on_eval)
+                ev = _evaluate(agent, config, progress, logger, writer, on_eval)
                 bar.set_postfix(eval_return=f"{ev['return']:.2f}")
             now = time.perf_counter()
             logger.log_metrics(
@@ -276,7 +318,7 @@ def _loop(agent, config, progress: Progress, writer, run_dir, on_eval, device) -
                 _crossed(before, progress.frames, budget["checkpoint_every"])
                 or progress.frames >= budget["total_frames"]
             ):
-                _checkpoint(agent, progress, writer, run_dir)
+                _checkpoint(agent, collector, progress, writer, run_dir, chash)
     finally:
         bar.close()
         collector.shutdown()
@@ -303,8 +345,10 @@ def _updates(agent: Agent, n: int, progress: Progress, logger, device) -> None:
     logger.log_metrics({**metrics, "train/updates": progress.updates}, progress.frames)
 
 
-def _evaluate(agent: Agent, episodes: int, progress: Progress, logger, writer, on_eval) -> dict:
-    metrics, states = evaluate(agent.eval_env, agent.actor, episodes)
+def _evaluate(agent: Agent, config: dict, progress: Progress, logger, writer, on_eval) -> dict:
+    # seeded by the frame count, so a resumed run evaluates on the same episodes
+    agent.eval_env.set_seed(config["seed"] + EVAL_SEED_OFFSET + progress.frames)
+    metrics, states = evaluate(agent.eval_env, agent.actor, config["budget"]["eval_episodes"])
     ev = {"frame": progress.frames, **metrics}
     progress.evals.append(ev)
     logger.log_metrics({f"eval/{k}": v for k, v in metrics.items()}, progress.frames)

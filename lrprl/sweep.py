@@ -32,6 +32,7 @@ class ValidateSweep(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
+        from lrprl.config import check_train
         from lrprl.envs import env_kwargs
         from lrprl.run import plain_config
 
@@ -40,7 +41,9 @@ class ValidateSweep(Callback):
         errors = []
         for job in sorted(distinct):
             try:
-                env_kwargs(plain_config(compose(config_name="train", overrides=list(job))))
+                job_config = plain_config(compose(config_name="train", overrides=list(job)))
+                check_train(job_config)
+                env_kwargs(job_config)
             except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:

@@ -122,3 +122,53 @@ def test_the_report_app_imports_neither_torch_nor_mujoco():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.replace("'", '"')) == []
+
+
+def test_a_result_that_is_not_its_directorys_run_is_reported_failed(tmp_path):
+    d = done_run(tmp_path, 0, "", -5.0)
+    (d / ".hydra").mkdir()
+    (d / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config(0)))
+    assert [r["status"] for r in collect([tmp_path])] == ["done"]  # Hydra launched this very run
+    (d / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config(0, "block:elbow_flex")))
+    (row,) = collect([tmp_path])
+    assert row["status"] == "failed" and "conflicting run" in row["error"]
+    result = run.read_result(d)
+    result["final_performance"] = 3.0
+    result["config"]["seed"] = 7  # edited by hand: the hash no longer matches
+    run.write_result(d, result)
+    (row,) = collect([tmp_path])
+    assert row["status"] == "failed" and "hash" in row["error"]
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("budget.total_frames", 0, "total_frames must be >= 1"),
+        ("budget.total_frames", -5, "total_frames must be >= 1"),
+        ("budget.frames_per_batch", 5000, "frames_per_batch must be in"),
+        ("budget.final_k", 0, "final_k must be >= 1"),
+        ("budget.eval_episodes", 0, "eval_episodes"),
+        ("env.max_episode_steps", 0, "max_episode_steps must be >= 1"),
+        ("sac.batch_size", 0, "batch_size must be >= 1"),
+        ("sac.buffer_size", 10, "buffer_size must be >= sac.batch_size"),
+        ("sac.lr", 0.0, "lr must be > 0"),
+        ("sac.gamma", 1.5, "gamma"),
+        ("net.gn_hidden", [1], "two widths"),
+        ("net.mlp_hidden", [0], "mlp_hidden"),
+        ("seed", -1, "seed"),
+    ],
+)
+def test_out_of_range_values_are_refused(key, value, message):
+    from hydra import compose, initialize_config_dir
+
+    from lrprl.apps.train import CONF_DIR
+    from lrprl.config import check_train
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        good = run.plain_config(compose("train", overrides=["budget=smoke"]))
+    check_train(good)
+    section, _, field = key.rpartition(".")
+    bad = json.loads(json.dumps(good))
+    (bad[section] if section else bad)[field] = value
+    with pytest.raises(ValueError, match=message):
+        check_train(bad)

@@ -87,8 +87,12 @@ def test_submitit_local_launcher_runs_the_slurm_code_path(tmp_path):
 
 def test_a_failing_job_does_not_stop_the_others_or_the_report(tmp_path):
     sweep = tmp_path / "sweep"
-    # seed 0's jobs ask for 0 frames per batch (the collector refuses); seed 1's for 1
-    proc = multirun(sweep, "seed=0,1", "setting=standard,occlude:goal", "budget.frames_per_batch=${seed}")
+    # seed 0's jobs find only unreadable checkpoints (they fail while training); seed 1's train
+    for tag in ("standard", "occlude-goal"):
+        broken = sweep / f"fetch_reach/mlp/{tag}/seed0/checkpoints/{100:012d}"
+        broken.mkdir(parents=True)
+        (broken / "state.pt").write_bytes(b"garbage")
+    proc = multirun(sweep, "seed=0,1", "setting=standard,occlude:goal")
     assert proc.returncode != 0  # Hydra reports the failure after running every job
     runs = results(sweep)
     assert sorted((r["config"]["seed"], r["status"]) for r in runs.values()) == [

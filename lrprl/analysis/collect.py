@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from lrprl.run import RESULT, find_runs, read_result, started_runs
+from lrprl.run import RESULT, find_runs, mismatch, read_result, started_runs
 from lrprl.setting import STANDARD, of_config
 
 COLUMNS = [
@@ -50,7 +50,11 @@ def collect(sweeps) -> list[dict]:
         for run_dir in find_runs([sweep]):
             result = read_result(run_dir)
             try:
-                rows.append(_row_from_config(run_dir, result["config"], result.get("status", "?"), result))
+                row = _row_from_config(run_dir, result["config"], result.get("status", "?"), result)
+                wrong = mismatch(run_dir, result)
+                if wrong:  # never counted as done
+                    row.update(status="failed", error=wrong)
+                rows.append(row)
             except (TypeError, ValueError, KeyError) as e:
                 error = f"unreadable {RESULT}" if result is None else f"{type(e).__name__}: {e}"
                 rows.append({"run_dir": str(run_dir), "status": "unreadable", "error": error})

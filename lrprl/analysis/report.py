@@ -147,11 +147,13 @@ def _fmt(x, digits=3):
 
 def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dict:
     """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     rows = collect(sweeps)
+    if not rows:
+        raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
+    relevance = _read_relevance(relevance_path, {r.get("env") for r in rows}) if relevance_path else None
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)  # only once the inputs are good
     write_csv(rows, out / "runs.csv")
-    relevance = json.loads(Path(relevance_path).read_text()) if relevance_path else None
     groups: dict[tuple, list] = defaultdict(list)
     for r in rows:
         groups[(r.get("env", "?"), r.get("net", "?"))].append(r)
@@ -183,6 +185,22 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full
+
+
+def _read_relevance(path, envs: set) -> dict:
+    """An lrprl-explain ``relevance.json`` of one of the swept robots."""
+    try:
+        relevance = json.loads(Path(path).read_text())
+        env = relevance["env"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(
+            f"relevance={path}: not an lrprl-explain relevance.json ({type(e).__name__}: {e})"
+        ) from None
+    if env not in envs:
+        raise ValueError(
+            f"relevance={path} explains {env}, but the sweeps hold {', '.join(sorted(map(str, envs)))}"
+        )
+    return relevance
 
 
 def _explanation_section(relevance: dict, relevance_path, out: Path) -> list[str]:

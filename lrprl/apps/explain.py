@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
+from lrprl.apps import one_line_errors
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import register
+from lrprl.config import explain_dir, register
 
 register()
 
@@ -18,17 +18,19 @@ register()
 def main(cfg) -> None:
     import torch
 
+    from lrprl.checkpoint import CheckpointError
     from lrprl.explain import explain, importance_over_training
     from lrprl.lrp import make_rule
 
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    out = Path(HydraConfig.get().runtime.output_dir)
-    rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
-    rule = make_rule(rule.pop("name"), **rule)
-    report = explain(
-        list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name
-    )
+    with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError, CheckpointError)):
+        out = Path(explain_dir(cfg.out, cfg.runs))
+        rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
+        rule = make_rule(rule.pop("name"), **rule)
+        report = explain(
+            list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name
+        )
     print(
         f"explained {len(report['per_run'])} run(s) of {report['env']} ({report['net']}); skipped {len(report['skipped'])}"
     )

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 
+from lrprl.apps import one_line_errors
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import register
+from lrprl.config import register, report_dir
 
 register()
 
@@ -17,8 +17,9 @@ register()
 def main(cfg) -> None:
     from lrprl.analysis.report import report
 
-    out = Path(HydraConfig.get().runtime.output_dir)
-    full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name)
+    with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):
+        out = Path(report_dir(cfg.out, cfg.sweeps))
+        full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name)
     for tag, section in full.items():
         settings = section["summary"]["settings"]
         print(f"{tag}: {len(settings)} settings, {len(section['problems'])} runs failed/missing")

@@ -8,6 +8,7 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 
+from lrprl.apps import one_line_errors
 from lrprl.config import register
 
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
@@ -30,15 +31,19 @@ def threads_per_job(hydra_cfg) -> int:
 def main(cfg) -> float:
     import torch
 
-    from lrprl.explain import during_training  # heavy imports after Hydra has validated the config
-    from lrprl.run import plain_config
+    from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
+    from lrprl.explain import during_training
+    from lrprl.run import RunDirConflict, RunLocked, plain_config
     from lrprl.sac import train
 
     hydra_cfg = HydraConfig.get()
-    if not cfg.torch_threads and hydra_cfg.mode.name == "MULTIRUN" and threads_per_job(hydra_cfg):
+    multirun = hydra_cfg.mode.name == "MULTIRUN"
+    if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
         torch.set_num_threads(threads_per_job(hydra_cfg))
     run_dir = Path(hydra_cfg.runtime.output_dir)
-    result = train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))
+    errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
+    with one_line_errors("lrprl-train", errors, reraise=multirun):
+        result = train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))
     print(
         f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
         f" -> {run_dir}"

@@ -1,0 +1,176 @@
+"""Failure and recovery: identical results after any kill, one trainer per run, config identity,
+disk full, bad input as one clear line."""
+
+import json
+import shutil
+import subprocess
+import time
+
+import pytest
+import torch
+from helpers import config, train_cli
+
+from lrprl import checkpoint, run
+from lrprl.mcap_log import read_log
+from lrprl.sac import train
+
+KILLS = [
+    # (robot, frame of the last checkpoint before the kill, prune done?)
+    ("fetch_reach", 200, True),  # in the random phase (init_random_frames 500)
+    ("walker2d", 600, True),  # mid-episode on Walker2d, after updates began
+    ("walker2d", 1000, False),  # between writing the checkpoint and pruning the older ones
+]
+
+
+def killed_copy(full, dest, at: int, pruned: bool):
+    """The run directory as a SIGKILL right after checkpoint ``at`` leaves it: no result.json,
+    checkpoints up to ``at`` (the newest two, or three before the prune), the log as it was."""
+    shutil.copytree(full, dest, ignore=shutil.ignore_patterns("result.json", ".lock"))
+    kept = sorted(p for p in (dest / "checkpoints").glob("0*") if int(p.name) <= at)
+    for p in (dest / "checkpoints").glob("0*"):
+        if p not in kept[-(2 if pruned else 3) :]:
+            shutil.rmtree(p)
+    latest = json.loads((dest / "checkpoints" / "latest.json").read_text())
+    latest.update(frames=at, path=f"{at:012d}")
+    (dest / "checkpoints" / "latest.json").write_text(json.dumps(latest))
+
+
+@pytest.mark.parametrize("robot, at, pruned", KILLS)
+def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, monkeypatch, robot, at, pruned):
+    monkeypatch.setattr(checkpoint, "KEEP", 100)  # keep every checkpoint of the reference run
+    cfg = config(
+        f"env={robot}",
+        "net=mlp",
+        "budget.total_frames=1200",
+        "budget.init_random_frames=500",
+        "budget.checkpoint_every=200",
+        "budget.eval_every=300",
+    )
+    full = train(cfg, tmp_path / "full")
+    state = torch.load(tmp_path / "full" / "checkpoints" / f"{at:012d}" / "state.pt", weights_only=True)
+    if robot == "walker2d":
+        assert state["carrier"]["step_count"].item() > 0  # the kill falls inside an episode
+    killed_copy(tmp_path / "full", tmp_path / "killed", at, pruned)
+    monkeypatch.setattr(checkpoint, "KEEP", 2)
+    resumed = train(cfg, tmp_path / "killed")
+    assert resumed["eval_curve"] == full["eval_curve"]
+    assert resumed["final_performance"] == full["final_performance"]
+    assert (resumed["updates"], resumed["episodes"]) == (full["updates"], full["episodes"])
+    log = read_log(tmp_path / "killed" / "run.mcap")
+    assert log.complete and [m["frame"] for m in log.topic("/resume")] == [at]
+
+
+def test_two_launches_at_once_one_trains_one_refuses(tmp_path):
+    overrides = ["env=fetch_reach", "net=mlp", "budget.total_frames=1500"]
+    first = train_cli(tmp_path, *overrides)
+    deadline = time.time() + 120
+    while not (tmp_path / "run.mcap").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    second = train_cli(tmp_path, *overrides)
+    out2, _ = second.communicate(timeout=120)
+    out1, _ = first.communicate(timeout=300)
+    assert first.returncode == 0, out1
+    assert second.returncode == 1 and "is being trained by" in out2 and "Traceback" not in out2, out2
+    assert out2.strip().splitlines()[-1].startswith("lrprl-train: ")
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "done" and result["frames"] == 1500
+    log = read_log(tmp_path / "run.mcap")
+    assert log.complete and not log.topic("/resume")  # one uninterrupted writer
+
+
+def test_a_killed_run_refuses_another_config_and_a_failed_start_does_not(tmp_path, monkeypatch):
+    cfg = config("env=fetch_reach", "net=mlp")
+    train(cfg, tmp_path / "killed")
+    (tmp_path / "killed" / "result.json").unlink()  # as a kill after the last checkpoint leaves it
+    mtime = (tmp_path / "killed" / "run.mcap").stat().st_mtime_ns
+    with pytest.raises(run.RunDirConflict, match="checkpoints of a run with a different config"):
+        train(config("env=fetch_reach", "net=mlp", "sac.lr=0.01", "sac.gamma=0.5"), tmp_path / "killed")
+    assert not (tmp_path / "killed" / "result.json").exists()
+    assert (tmp_path / "killed" / "run.mcap").stat().st_mtime_ns == mtime
+
+    import lrprl.sac
+
+    def broken(*args):
+        raise RuntimeError("out of memory")
+
+    monkeypatch.setattr(lrprl.sac, "build", broken)
+    with pytest.raises(RuntimeError):
+        train(cfg, tmp_path / "early")
+    assert run.read_result(tmp_path / "early")["status"] == "failed"
+    monkeypatch.undo()
+    fixed = train(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path / "early")
+    assert fixed["status"] == "done"
+
+
+def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    save, calls = torch.save, [0]
+
+    def full_disk(obj, f, *args, **kwargs):
+        if str(f).endswith("state.pt"):
+            calls[0] += 1
+            if calls[0] == 2:
+                raise OSError(28, "No space left on device")
+        return save(obj, f, *args, **kwargs)
+
+    monkeypatch.setattr(torch, "save", full_disk)
+    with pytest.raises(checkpoint.CheckpointError, match="No space left on device.*last good checkpoint is"):
+        train(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)
+    ckpts = tmp_path / "checkpoints"
+    assert not list(ckpts.glob(".tmp-*")) and checkpoint.latest(ckpts).name == f"{100:012d}"
+    checkpoint.load_state(checkpoint.latest(ckpts))
+    result = run.read_result(tmp_path)
+    assert result["status"] == "failed" and "No space left" in result["error"]
+    monkeypatch.undo()
+    assert (
+        train(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)["status"]
+        == "done"
+    )
+
+
+BIN = __import__("os").path.dirname(__import__("sys").executable)
+
+
+@pytest.mark.parametrize(
+    "app, args, message",
+    [
+        ("lrprl-train", ["budget.total_frames=0"], "budget.total_frames must be >= 1"),
+        ("lrprl-train", ["device=tpu"], "unknown device 'tpu'"),
+        ("lrprl-train", ["device=cuda:7"], "not available here"),
+        ("lrprl-train", ["sac.batch_size=0"], "sac.batch_size must be >= 1"),
+        ("lrprl-explain", [], "usage: lrprl-explain runs=[DIR,...]"),
+        ("lrprl-explain", ["runs=[{tmp}/nowhere]"], "no such run or sweep directory"),
+        ("lrprl-report", [], "usage: lrprl-report sweeps=[DIR,...]"),
+        ("lrprl-report", ["sweeps=[{tmp}/nowhere]"], "no such sweep directory"),
+        ("lrprl-report", ["sweeps=[{tmp}/empty]"], "no runs under"),
+    ],
+)
+def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message):
+    (tmp_path / "empty").mkdir()
+    before = sorted(tmp_path.rglob("*"))
+    cmd = [f"{BIN}/{app}", *[a.format(tmp=tmp_path) for a in args]]
+    if app == "lrprl-train":
+        cmd += ["budget=smoke", "progress=false", f"hydra.run.dir={tmp_path}/run"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 1, out.stdout + out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert lines[-1] == f"{app}: " + lines[-1].split(": ", 1)[1] and message in lines[-1], out.stderr
+    assert "Traceback" not in out.stderr
+    # only Hydra's own record of a training job (its folder, .hydra/, train.log): no run files
+    hydra_own = {tmp_path / "run", tmp_path / "run" / "train.log"}
+    created = {p for p in tmp_path.rglob("*") if p not in before and ".hydra" not in p.parts}
+    assert created <= (hydra_own if app == "lrprl-train" else set()), created
+
+
+def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
+    sweep = tmp_path / "sweep"
+    train(config("env=fetch_reach", "net=mlp"), sweep / "fetch_reach/mlp/standard/seed0")
+    other = tmp_path / "relevance.json"
+    other.write_text(json.dumps({"env": "walker2d", "actions": [], "entities": []}))
+    out = subprocess.run(
+        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"relevance={other}", f"out={tmp_path}/report"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 1 and "explains walker2d, but the sweeps hold fetch_reach" in out.stderr
+    assert not (tmp_path / "report").exists()
