@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test test-fast run lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: install test test-fast run adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -48,6 +48,27 @@ paper-fetch-reach: $(STAMP)
 	$(EXPLAIN) runs=[multirun/fetch_reach_explanation] episodes=20
 	-$(TRAIN) -m +experiment=fetch_reach_evaluation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/fetch_reach_evaluation] relevance=multirun/fetch_reach_explanation/explain/relevance.json
+
+# Fault adaptation: the explanation-phase agents (reused when done), explained, then each joint
+# broken and adapted, against the same fault from scratch; the adaptation report.
+adaptation-demo: $(STAMP)
+	$(TRAIN) -m +experiment=demo_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/demo_explanation] episodes=5
+	-$(TRAIN) -m +experiment=demo_adaptation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/demo_adaptation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_adaptation_report
+	@echo "Report: multirun/demo_adaptation_report/report.md (figures beside it)"
+
+adaptation-fetch-reach: $(STAMP)
+	-$(TRAIN) -m +experiment=fetch_reach_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/fetch_reach_explanation] episodes=20
+	-$(TRAIN) -m +experiment=fetch_reach_adaptation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/fetch_reach_adaptation] relevance=multirun/fetch_reach_explanation/explain/relevance.json
+
+adaptation-walker2d: $(STAMP)
+	-$(TRAIN) -m +experiment=walker2d_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/walker2d_explanation] episodes=20
+	-$(TRAIN) -m +experiment=walker2d_adaptation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/walker2d_adaptation] relevance=multirun/walker2d_explanation/explain/relevance.json
 
 # make report SWEEP=multirun/x [RELEVANCE=multirun/y/explain/relevance.json]
 report: $(STAMP)

@@ -128,6 +128,10 @@ class TrainConfig:
     progress: bool = True
     explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
     explain: TrainingExplainConfig = field(default_factory=TrainingExplainConfig)
+    # fault adaptation: start from a trained run's actor, critics and temperature (a run directory,
+    # or a sweep directory holding <env>/<net>/standard/seed<seed>); null = from scratch
+    init_from: str | None = None
+    init_buffer: str = "empty"  # empty (the old transitions follow the old dynamics) | keep
     sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
 
 
@@ -199,11 +203,18 @@ def run_dir(env, net, setting_tag: str, seed) -> str:
     return run_path(_plain(env), _plain(net), setting_tag, seed)
 
 
-def all_settings(env: str, mode: str = "lock") -> str:
-    """``standard,occlude:<e1>,…,block:<j1>,…`` for a sweeper: every setting of ``env``'s robot."""
+def all_settings(env: str, kinds: str = "standard+occlude+block") -> str:
+    """``standard,occlude:<e1>,…,block:<j1>,…`` for a sweeper: every setting of ``env``'s robot
+    whose kind is in ``kinds`` (``+``-separated; e.g. ``block`` for the adaptation sweeps)."""
     from lrprl.envs.entities import entity_graph
 
-    return ",".join(str(s) for s in settings_of(entity_graph(env), mode))
+    wanted = kinds.split("+")
+    return ",".join(str(s) for s in settings_of(entity_graph(env)) if s.kind in wanted)
+
+
+def origin(init_from) -> str:
+    """The run-directory prefix of an adaptation sweep: ``adapted`` (from a trained run) or ``scratch``."""
+    return "adapted" if init_from else "scratch"
 
 
 def check_train(config: dict) -> None:
@@ -237,6 +248,7 @@ def check_train(config: dict) -> None:
         ),
         (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
         (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
+        (config.get("init_buffer", "empty") in ("empty", "keep"), "init_buffer must be empty or keep"),
     ]
     for ok, message in rules:
         if not ok:
@@ -253,3 +265,4 @@ def register() -> None:
     OmegaConf.register_new_resolver("lrprl.setting_tag", setting_tag, replace=True)
     OmegaConf.register_new_resolver("lrprl.run_path", run_dir, replace=True)
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
+    OmegaConf.register_new_resolver("lrprl.origin", origin, replace=True)

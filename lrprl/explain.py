@@ -84,7 +84,8 @@ def log_relevance(run_dir: Path, message: dict) -> None:
 
 def during_training(config: dict):
     """The ``on_eval`` callbacks of a run config: with ``explain_during_training``, Algorithm 1
-    on each evaluation's states with the configured rule (``explain.*``), logged to ``/relevance``."""
+    on each evaluation's states with the configured rule (``explain.*``), logged to ``/relevance``;
+    the importances also go into the evaluation's entry of the eval curve (``result.json``)."""
     if not config.get("explain_during_training"):
         return []
     settings = config["explain"]
@@ -94,10 +95,9 @@ def during_training(config: dict):
     def log_relevance_of(frames, states, agent, writer):
         graph = agent.env.entity_graph
         r = algorithm1(agent.actor, graph, states, rule, settings["sign"], settings["seed_at"])
-        writer.log(
-            RELEVANCE_TOPIC,
-            relevance_message(r, frames, graph.action_names, graph.entities, source="training"),
-        )
+        message = relevance_message(r, frames, graph.action_names, graph.entities, source="training")
+        writer.log(RELEVANCE_TOPIC, message)
+        return {k: message[k] for k in ("entity_importance", "joint_importance")}  # into the eval curve
 
     return [log_relevance_of]
 

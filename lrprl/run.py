@@ -168,6 +168,34 @@ def mismatch(run_dir, result: dict) -> str | None:
     return None
 
 
+def source_run(config: dict) -> tuple[Path, dict]:
+    """The trained run an adapting run starts from (``init_from``): ``(its directory, its
+    result)``; a ``ValueError`` if it is missing, unfinished or incompatible (another robot, another
+    net, or an observation without some entities)."""
+    given = Path(config["init_from"])
+    source = given
+    if not (given / RESULT).is_file():  # a sweep: its standard run of this seed
+        source = given / run_path(config["env"]["name"], config["net"]["kind"], "standard", config["seed"])
+    result = read_result(source)
+    if result is None:
+        raise ValueError(f"init_from={given}: no trained run there (looked for {source / RESULT})")
+    if result.get("status") != "done":
+        raise ValueError(f"init_from={source}: the run is {result.get('status')}, not done")
+    theirs, ours = result["config"], config
+    for key in ("env", "net"):
+        differ = [k for k in ours[key] if k != "max_episode_steps" and theirs[key].get(k) != ours[key][k]]
+        if differ:
+            raise ValueError(
+                f"init_from={source}: its {key} differs ({', '.join(f'{key}.{k}' for k in differ)}); "
+                "a run can only adapt a policy of the same robot and net"
+            )
+    if of_config(theirs).kind == "occlude":
+        raise ValueError(
+            f"init_from={source}: it observes without {of_config(theirs)}; adapt a run that sees every entity"
+        )
+    return source, result
+
+
 def find_runs(paths) -> list[Path]:
     """Run directories (holding ``result.json``) at or below each path, sorted."""
     found = set()

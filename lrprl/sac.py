@@ -175,19 +175,22 @@ def train(cfg, run_dir, on_eval: list[OnEval] = ()) -> dict:
     check_train(config)  # bad input is a clear error before anything is written
     env_kwargs(config)
     device = resolve_device(config["device"])
+    source = run.source_run(config) if config.get("init_from") else None
     run_dir.mkdir(parents=True, exist_ok=True)
     with run.lock(run_dir):  # one trainer per run directory
         chash = run.config_hash(config)
         previous = run.check(run_dir, chash)
         if previous and previous.get("status") == "done":
             return previous
-        return _train(config, chash, run_dir, device, list(on_eval))
+        return _train(config, chash, run_dir, device, list(on_eval), source)
 
 
-def _train(config: dict, chash: str, run_dir: Path, device, on_eval) -> dict:
+def _train(config: dict, chash: str, run_dir: Path, device, on_eval, source) -> dict:
     graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
     result = {"status": "running", "config_hash": chash, "config": config}
     result.update(entities=list(graph.entities), actions=list(graph.action_names))
+    if source is not None:
+        result["init_from"] = _provenance(*source)
     progress, writer = Progress(), None
     final_k = config["budget"]["final_k"]
     try:
@@ -196,7 +199,9 @@ def _train(config: dict, chash: str, run_dir: Path, device, on_eval) -> dict:
         torch.manual_seed(config["seed"])
         agent = build(config, device)
         progress, state, skipped = _restore(agent, run_dir)
-        writer = _open_log(run_dir, config, chash, progress.frames, skipped)
+        if state is None and source is not None:
+            _start_from(agent, source[0], config["init_buffer"])
+        writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
         _loop(agent, config, chash, progress, state, writer, run_dir, on_eval, device)
         result.update(status="done", **progress.summary(final_k))
     except DivergedError as e:
@@ -234,6 +239,32 @@ def _restore(agent: Agent, run_dir: Path) -> tuple[Progress, dict | None, list[s
     return Progress(**state["progress"]), state, skipped
 
 
+def _provenance(source: Path, result: dict) -> dict:
+    """What an adapting run records of the run it starts from."""
+    last = (result.get("eval_curve") or [{}])[-1]
+    out = {
+        "run_dir": str(source),
+        "config_hash": result["config_hash"],
+        "frames": result.get("frames"),
+        "final_performance": result.get("final_performance"),
+        "final_success": result.get("final_success"),
+    }
+    if "entity_importance" in last:  # the healthy policy's importance at its last evaluation
+        out.update(entity_importance=last["entity_importance"], joint_importance=last["joint_importance"])
+    return out
+
+
+def _start_from(agent: Agent, source: Path, buffer: str) -> None:
+    """Load a trained run's actor, critics (and their targets) and temperature; its replay
+    buffer too with ``buffer="keep"``. The optimiser starts fresh."""
+    folder = checkpoint.latest(source / run.CHECKPOINTS)
+    if folder is None:
+        raise ValueError(f"init_from={source}: no checkpoint")
+    if buffer == "keep":
+        checkpoint.load(folder, agent.buffer)
+    agent.loss.load_state_dict(checkpoint.load_state(folder)["loss"])
+
+
 def _checkpoint(agent: Agent, collector, progress: Progress, writer, run_dir: Path, chash: str) -> None:
     """Everything a resumed run needs to continue exactly as this one will (checkpoint.py)."""
     writer.flush()  # everything logged so far survives with the checkpoint
@@ -258,9 +289,11 @@ def _resume_collector(agent: Agent, collector, state: dict) -> None:
     torch.set_rng_state(state["torch_rng"])
 
 
-def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed) -> McapWriter:
+def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed, init_from=None) -> McapWriter:
     """A fresh log, or — when resuming — the old log's messages up to the checkpoint, then new ones."""
     metadata = {"config": {"json": json.dumps(config), "yaml": OmegaConf.to_yaml(config), "hash": chash}}
+    if init_from:
+        metadata["init_from"] = {"json": json.dumps(init_from), "run_dir": init_from["run_dir"]}
     path = run_dir / run.LOG
     if resumed is None or not (path.exists() or path.with_name("prev-" + run.LOG).exists()):
         return McapWriter(path, metadata)
@@ -294,6 +327,8 @@ def _loop(agent, config, chash, progress: Progress, state, writer, run_dir, on_e
     if state is not None:
         _resume_collector(agent, collector, state)
     logger = MCAPLogger(writer)
+    if frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
+        _evaluate(agent, config, progress, logger, writer, on_eval)  # the trained policy, just broken
     bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
     tick = (time.perf_counter(), frames)
     try:
@@ -353,7 +388,7 @@ def _evaluate(agent: Agent, config: dict, progress: Progress, logger, writer, on
     progress.evals.append(ev)
     logger.log_metrics({f"eval/{k}": v for k, v in metrics.items()}, progress.frames)
     for callback in on_eval:
-        callback(progress.frames, states, agent, writer)
+        ev.update(callback(progress.frames, states, agent, writer) or {})  # e.g. the importances
     return ev
 
 

@@ -36,6 +36,8 @@ def _row_from_config(run_dir: Path, config: dict, status: str, result: dict | No
         "eval_curve": [e["return"] for e in result.get("eval_curve", [])],
         "entities": result.get("entities"),
         "actions": result.get("actions"),
+        "evals": result.get("eval_curve", []),
+        "init_from": result.get("init_from") or config.get("init_from"),
     }
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrprl.analysis import stats
+from lrprl.analysis import adaptation, stats
 from lrprl.analysis.collect import collect, write_csv
 from lrprl.analysis.figures import bars, heatmap_figure, p_values, plt
 from lrprl.setting import KINDS, Setting
@@ -168,6 +168,10 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
         md += _explanation_section(relevance, relevance_path, out)
     full = {}
     for (env, net), group in sorted(groups.items()):
+        if any(r.get("init_from") for r in group):  # an adaptation sweep
+            full[f"{env}_{net}_adaptation"], section = _adaptation(group, relevance, env, net, out)
+            md += section
+            continue
         summary = summarise(group, method)
         rel = relevance if relevance is not None and relevance.get("env") == env else None
         faith = faithfulness(summary, rel)
@@ -185,6 +189,26 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full
+
+
+def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path):
+    """The fault-adaptation section (lrprl.analysis.adaptation) of one (env, net) group."""
+    rel = relevance if relevance is not None and relevance.get("env") == env else None
+    summary = adaptation.summarise(group, rel)
+    entities = next((r["entities"] for r in group if r.get("entities")), [])
+    actions = next((r["actions"] for r in group if r.get("actions")), [])
+    tag, title = f"{env}_{net}", f"{env} ({net.upper()} agents): fault adaptation"
+    names = adaptation.figures(summary, entities, actions, out, tag, title)
+    md = adaptation.section(summary, entities, env, net, names)
+    problems = [r for r in group if r["status"] != "done"]
+    if problems:
+        md += ["Runs not in the statistics:", ""]
+        md += [
+            f"- {p.get('setting', '?')} seed {p.get('seed', '?')}: **{p['status']}** — {p.get('error') or ''} (`{p['run_dir']}`)"
+            for p in problems
+        ]
+        md.append("")
+    return summary, md
 
 
 def _read_relevance(path, envs: set) -> dict:

@@ -31,6 +31,8 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
     m = float(x.mean())
     if x.size < 2:
         return m, math.nan, math.nan
+    if np.ptp(x) == 0:  # no spread: the interval is the point (scipy would warn and give NaN)
+        return m, m, m
     low, high = stats.t.interval(level, x.size - 1, loc=m, scale=stats.sem(x))
     return m, float(low), float(high)
 

@@ -21,6 +21,9 @@ def main(cfg) -> None:
         out = Path(report_dir(cfg.out, cfg.sweeps))
         full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name)
     for tag, section in full.items():
+        if tag.endswith("_adaptation"):
+            _print_adaptation(tag, section)
+            continue
         settings = section["summary"]["settings"]
         print(f"{tag}: {len(settings)} settings, {len(section['problems'])} runs failed/missing")
         for kind, f in section["faithfulness"].items():
@@ -28,6 +31,18 @@ def main(cfg) -> None:
                 f"  faithfulness ({kind}): Spearman {f['spearman']:.3f} [{f['ci_low']:.3f}, {f['ci_high']:.3f}], n={f['n']}"
             )
     print(f"report: {out / 'report.md'}")
+
+
+def _print_adaptation(tag: str, summary: dict) -> None:
+    print(f"{tag}: {len(summary['joints'])} broken joints")
+    for joint, s in summary["joints"].items():
+        r = s["recovery"]
+        print(f"  {joint}: recovery {r['mean']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}], n={r['n']}")
+    f = summary["faithfulness"]
+    if "spearman" in f:
+        print(
+            f"  faithfulness (faults): Spearman {f['spearman']:.3f} [{f['ci_low']:.3f}, {f['ci_high']:.3f}], n={f['n']}"
+        )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,167 @@
+"""Fault adaptation: continue a trained run under a broken joint, and the adaptation report."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from helpers import TINY, config
+
+from lrprl import checkpoint, run
+from lrprl.analysis import adaptation
+from lrprl.explain import during_training
+from lrprl.mcap_log import read_log
+from lrprl.sac import Agent, _start_from, build, train
+
+BIN = os.path.dirname(sys.executable)
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory):
+    """Two finished standard MLP runs laid out as a sweep (<env>/<net>/standard/seed<k>)."""
+    root = tmp_path_factory.mktemp("sources")
+    for seed in (0, 1):
+        cfg = config("env=fetch_reach", "net=mlp", f"seed={seed}", "explain_during_training=true")
+        train(
+            cfg, root / f"fetch_reach/mlp/standard/seed{seed}", on_eval=during_training(run.plain_config(cfg))
+        )
+    return root
+
+
+def test_an_adapting_run_starts_from_the_source_and_records_it(sources, tmp_path):
+    source = sources / "fetch_reach/mlp/standard/seed0"
+    cfg = config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}")
+    agent: Agent = build(run.plain_config(cfg), torch.device("cpu"))
+    _start_from(agent, source, "empty")
+    saved = checkpoint.load_state(checkpoint.latest(source / "checkpoints"))["loss"]
+    for key, value in agent.loss.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+    assert len(agent.buffer) == 0
+    _start_from(agent, source, "keep")
+    assert len(agent.buffer) == 400
+
+    seen = {}
+
+    def at_the_fault(frames, states, agent, writer):  # runs right after the frame-0 evaluation
+        if frames == 0:
+            seen.update({k: v.clone() for k, v in agent.loss.state_dict().items()})
+
+    result = train(cfg, tmp_path / "adapted", on_eval=[at_the_fault])
+    assert seen.keys() == saved.keys()
+    for key, value in seen.items():  # the broken robot was evaluated with the old policy, unchanged
+        assert torch.equal(value, saved[key]), key
+    src = run.read_result(source)
+    assert (
+        result["init_from"]["run_dir"] == str(source)
+        and result["init_from"]["config_hash"] == src["config_hash"]
+    )
+    assert result["init_from"]["final_performance"] == src["final_performance"]
+    assert len(result["init_from"]["joint_importance"]) == 7  # the healthy policy's, from its last evaluation
+    assert [e["frame"] for e in result["eval_curve"]] == [0, 200, 400]  # frame 0: the old policy, broken
+    meta = read_log(tmp_path / "adapted" / "run.mcap").metadata["init_from"]
+    assert json.loads(meta["json"])["run_dir"] == str(source)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["init_from={tmp}/nowhere"], "no trained run there"),
+        (["net=gn", "init_from={src}/fetch_reach/mlp/standard/seed0"], "its net differs"),
+        (
+            ["env=walker2d", "setting=block:foot", "init_from={src}/fetch_reach/mlp/standard/seed0"],
+            "its env differs",
+        ),
+        (["env.gravity_compensation=true", "init_from={src}"], "env.gravity_compensation"),
+        (["init_from={tmp}/occluded"], "observes without occlude:goal"),
+        (["init_buffer=some", "init_from={src}"], "init_buffer must be empty or keep"),
+    ],
+)
+def test_a_missing_or_incompatible_source_is_refused_before_anything_is_written(
+    sources, tmp_path, overrides, message
+):
+    occluded = tmp_path / "occluded"
+    occluded.mkdir()
+    result = run.read_result(sources / "fetch_reach/mlp/standard/seed0")
+    result["config"]["setting"] = "occlude:goal"
+    run.write_result(occluded, result)
+    args = [o.format(tmp=tmp_path, src=sources) for o in overrides]
+    base = [] if any(a.startswith("env=") for a in args) else ["env=fetch_reach"]
+    net = [] if any(a.startswith("net=") for a in args) else ["net=mlp"]
+    setting = [] if any(a.startswith("setting=") for a in args) else ["setting=block:elbow_flex"]
+    with pytest.raises(ValueError, match=message):
+        train(config(*base, *net, *setting, *args), tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
+    sweep = tmp_path / "sweep"
+    cmd = [
+        f"{BIN}/lrprl-train", "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
+        "env.gravity_compensation=false", "budget.total_frames=400", "seed=0,1", "setting=block:elbow_flex,block:shoulder_pan,block:wrist_flex",
+        f"init_from={sources},null", f"hydra.sweep.dir={sweep}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert len(list((sweep / "adapted").rglob("result.json"))) == 6
+    assert len(list((sweep / "scratch").rglob("result.json"))) == 6
+    out = tmp_path / "report"
+    rep = subprocess.run(
+        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={out}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert rep.returncode == 0, rep.stderr[-3000:]
+    md = (out / "report.md").read_text()
+    assert "## Fault adaptation: fetch_reach, MLP agents" in md and "How to read this" in md
+    assert (out / "adaptation_fetch_reach_mlp.png").stat().st_size > 0
+    assert (out / "adaptation_importance_fetch_reach_mlp.png").stat().st_size > 0
+    summary = json.loads((out / "report.json").read_text())["fetch_reach_mlp_adaptation"]
+    assert list(summary["joints"]) == ["shoulder_pan", "elbow_flex", "wrist_flex"]  # the robot's order
+    elbow = summary["joints"]["elbow_flex"]
+    assert elbow["seeds"] == [0, 1] and elbow["scratch"]["n"] == 2 and elbow["entity_importance"]["n"] == 2
+    assert summary["faithfulness"]["n"] == 3 and summary["faithfulness"]["source"] == "2 source runs"
+
+
+def test_recovery_substitution_and_fault_faithfulness_on_fixed_numbers():
+    def row(seed, joint, adapted, fault, final, importance_before, importance_after, healthy=-5.0):
+        evals = [
+            {
+                "frame": 0,
+                "return": fault,
+                "entity_importance": importance_before,
+                "joint_importance": [0.5, 0.5],
+            },
+            {
+                "frame": 100,
+                "return": final,
+                "entity_importance": importance_after,
+                "joint_importance": [0.5, 0.5],
+            },
+        ]
+        init = (
+            {"run_dir": f"s{seed}", "final_performance": healthy, "joint_importance": [1.0, 0.2, 0.6]}
+            if adapted
+            else None
+        )
+        return {"seed": seed, "kind": "block", "target": joint, "status": "done", "final_performance": final,
+                "evals": evals, "init_from": init, "actions": ["a", "b", "c"]}  # fmt: skip
+
+    rows = []
+    for seed in range(3):
+        rows.append(row(seed, "a", True, -15.0, -7.0 + 0.1 * seed, [0.1, 0.9], [0.6, 0.4 + 0.01 * seed]))
+        rows.append(row(seed, "a", False, -20.0, -12.0, [0, 0], [0, 0]))
+        rows.append(row(seed, "b", True, -6.0, -5.5, [0.5, 0.5], [0.5, 0.5 + 0.001 * seed]))
+        rows.append(row(seed, "c", True, -10.0, -6.0, [0.5, 0.5], [0.5, 0.5]))
+    summary = adaptation.summarise(rows)
+    a = summary["joints"]["a"]
+    assert a["recovery"]["values"] == pytest.approx([(-7.0 + 0.1 * s + 15.0) / 10.0 for s in range(3)])
+    assert a["drop"]["mean"] == pytest.approx(2.0) and a["scratch"]["mean"] == pytest.approx(-12.0)
+    assert a["entity_importance"]["p"][0] < 0.05  # entity 0 rose from 0.1 to 0.6 in every seed
+    faith = summary["faithfulness"]  # healthy importance a 1.0, b 0.2, c 0.6 vs drops 2.0, 0.2, 1.0
+    assert faith["items"] == ["a", "b", "c"] and faith["spearman"] == pytest.approx(1.0)
+    assert adaptation.recovery(-5.0, -5.0, -4.0) != adaptation.recovery(
+        -5.0, -5.0, -4.0
+    )  # NaN: nothing was lost
