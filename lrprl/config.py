@@ -57,6 +57,11 @@ class AblationConfig:
     mode: BlockMode = BlockMode.lock
 
 
+class Precision(Enum):
+    fp32 = "fp32"
+    bf16 = "bf16"  # autocast of the networks' matmuls (lrprl.sac.autocast)
+
+
 @dataclass
 class SACConfig:
     gamma: float = 0.99
@@ -66,6 +71,14 @@ class SACConfig:
     buffer_size: int = 1_000_000
     utd: float = 1.0  # gradient updates per environment frame
     alpha_init: float = 1.0
+    precision: Precision = Precision.fp32
+
+
+@dataclass
+class EnsembleConfig:
+    # K: the job of seed s trains seeds s … s+K−1 together in one process (lrprl.ensemble), each
+    # member its own run directory <setting>/seed<k>; 1 = one run per process
+    size: int = 1
 
 
 @dataclass
@@ -132,6 +145,7 @@ class TrainConfig:
     # or a sweep directory holding <env>/<net>/standard/seed<seed>); null = from scratch
     init_from: str | None = None
     init_buffer: str = "empty"  # empty (the old transitions follow the old dynamics) | keep
+    ensemble: EnsembleConfig = field(default_factory=EnsembleConfig)
     sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
 
 
@@ -217,6 +231,17 @@ def origin(init_from) -> str:
     return "adapted" if init_from else "scratch"
 
 
+def seed_starts(n_seeds: int, size: int) -> str:
+    """The sweeper's ``seed`` values for ``n_seeds`` seeds packed into ensembles of ``size``:
+    ``range(0, n_seeds, size)`` (each job trains seeds s … s+size−1)."""
+    if size < 1 or n_seeds % size:
+        divisors = [d for d in range(1, n_seeds + 1) if n_seeds % d == 0]
+        raise ValueError(
+            f"ensemble.size={size} does not divide the sweep's {n_seeds} seeds; valid: {', '.join(map(str, divisors))}"
+        )
+    return f"range(0,{n_seeds},{size})"
+
+
 def check_train(config: dict) -> None:
     """Ranges the schema's types cannot express; a ``ValueError`` naming the first bad value."""
     b, sac, net, env = config["budget"], config["sac"], config["net"], config["env"]
@@ -249,6 +274,7 @@ def check_train(config: dict) -> None:
         (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
         (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
         (config.get("init_buffer", "empty") in ("empty", "keep"), "init_buffer must be empty or keep"),
+        (config.get("ensemble", {}).get("size", 1) >= 1, "ensemble.size must be >= 1"),
     ]
     for ok, message in rules:
         if not ok:
@@ -266,3 +292,4 @@ def register() -> None:
     OmegaConf.register_new_resolver("lrprl.run_path", run_dir, replace=True)
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
     OmegaConf.register_new_resolver("lrprl.origin", origin, replace=True)
+    OmegaConf.register_new_resolver("lrprl.seed_starts", seed_starts, replace=True)

@@ -32,7 +32,7 @@ LOG = "run.mcap"
 CHECKPOINTS = "checkpoints"
 LOCK = ".lock"
 STATUSES = ("running", "done", "diverged", "failed")
-UNHASHED = ("progress",)  # config fields that do not change the result
+UNHASHED = ("progress", "ensemble")  # config fields that do not change the result
 
 
 class RunDirConflict(RuntimeError):

@@ -311,10 +311,41 @@ def _open_log(run_dir: Path, config: dict, chash: str, frames: int, resumed, ini
 
 def _loop(agent, config, chash, progress: Progress, state, writer, run_dir, on_eval, device) -> None:
     """Collect → store → update → evaluate → checkpoint until ``total_frames``."""
+    if config["budget"]["total_frames"] <= progress.frames:
+        return
+    collector = _collector(agent, config, progress, state, device)
+    logger = MCAPLogger(writer)
+    _evaluate_the_fault(agent, config, progress, logger, writer, on_eval)
+    bar = tqdm(
+        total=config["budget"]["total_frames"],
+        initial=progress.frames,
+        disable=not config["progress"],
+        unit="frame",
+    )
+    clock = [time.perf_counter(), progress.frames]
+    try:
+        for batch in collector:
+            before = progress.frames
+            _store(agent, batch.reshape(-1), progress, logger, graph_only=config["net"]["kind"] == "gn")
+            if progress.frames > config["budget"]["init_random_frames"]:
+                n = round(batch.numel() * config["sac"]["utd"])
+                _updates(agent, n, progress, logger, device, config["sac"]["precision"])
+            _end_of_batch(
+                agent, collector, config, chash, before, progress, logger, writer, run_dir, on_eval, clock
+            )
+            bar.update(progress.frames - before)
+            if progress.evals:
+                bar.set_postfix(eval_return=f"{progress.evals[-1]['return']:.2f}")
+    finally:
+        bar.close()
+        collector.shutdown()
+
+
+def _collector(agent: Agent, config: dict, progress: Progress, state, device) -> Collector:
+    """The training env's collector from ``progress.frames`` on (random actions for the first
+    ``init_random_frames``), put back where a checkpoint's ``state`` left it."""
     budget, frames = config["budget"], progress.frames
     agent.env.set_seed(config["seed"] + frames)
-    if budget["total_frames"] <= frames:
-        return
     collector = Collector(
         agent.env,
         agent.actor,
@@ -326,37 +357,27 @@ def _loop(agent, config, chash, progress: Progress, state, writer, run_dir, on_e
     )
     if state is not None:
         _resume_collector(agent, collector, state)
-    logger = MCAPLogger(writer)
-    if frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
-        _evaluate(agent, config, progress, logger, writer, on_eval)  # the trained policy, just broken
-    bar = tqdm(total=budget["total_frames"], initial=frames, disable=not config["progress"], unit="frame")
-    tick = (time.perf_counter(), frames)
-    try:
-        for batch in collector:
-            before = progress.frames
-            _store(agent, batch.reshape(-1), progress, logger, graph_only=config["net"]["kind"] == "gn")
-            if progress.frames > budget["init_random_frames"]:
-                _updates(agent, round(batch.numel() * config["sac"]["utd"]), progress, logger, device)
-            if budget["eval_every"] > 0 and (
-                _crossed(before, progress.frames, budget["eval_every"])
-                or progress.frames >= budget["total_frames"]
-            ):
-                ev = _evaluate(agent, config, progress, logger, writer, on_eval)
-                bar.set_postfix(eval_return=f"{ev['return']:.2f}")
-            now = time.perf_counter()
-            logger.log_metrics(
-                {"perf/frames_per_s": (progress.frames - tick[1]) / max(now - tick[0], 1e-9)}, progress.frames
-            )
-            tick = (now, progress.frames)
-            bar.update(progress.frames - before)
-            if (
-                _crossed(before, progress.frames, budget["checkpoint_every"])
-                or progress.frames >= budget["total_frames"]
-            ):
-                _checkpoint(agent, collector, progress, writer, run_dir, chash)
-    finally:
-        bar.close()
-        collector.shutdown()
+    return collector
+
+
+def _evaluate_the_fault(agent, config, progress, logger, writer, on_eval) -> None:
+    """An adapting run's frame-0 evaluation: the trained policy, unchanged, on the broken robot."""
+    if progress.frames == 0 and config.get("init_from") and config["budget"]["eval_every"] > 0:
+        _evaluate(agent, config, progress, logger, writer, on_eval)
+
+
+def _end_of_batch(agent, collector, config, chash, before, progress, logger, writer, run_dir, on_eval, clock):
+    """After a batch (``before`` → ``progress.frames``): evaluate and checkpoint where their
+    schedules were crossed (and at the end), log frames/s since the last call (``clock``)."""
+    budget, end = config["budget"], progress.frames >= config["budget"]["total_frames"]
+    if budget["eval_every"] > 0 and (_crossed(before, progress.frames, budget["eval_every"]) or end):
+        _evaluate(agent, config, progress, logger, writer, on_eval)
+    now = time.perf_counter()
+    rate = (progress.frames - clock[1]) / max(now - clock[0], 1e-9)
+    logger.log_metrics({"perf/frames_per_s": rate}, progress.frames)
+    clock[:] = [now, progress.frames]
+    if _crossed(before, progress.frames, budget["checkpoint_every"]) or end:
+        _checkpoint(agent, collector, progress, writer, run_dir, chash)
 
 
 def _store(agent: Agent, batch: TensorDictBase, progress: Progress, logger, graph_only: bool) -> None:
@@ -371,13 +392,27 @@ def _store(agent: Agent, batch: TensorDictBase, progress: Progress, logger, grap
         logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, progress.frames)
 
 
-def _updates(agent: Agent, n: int, progress: Progress, logger, device) -> None:
-    for _ in range(max(1, n)):
-        out = update(agent.loss, agent.target, agent.optimizer, agent.buffer.sample().to(device))
-        progress.updates += 1
-    keys = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
-    metrics = {f"train/{k}": out[k].item() for k in keys}
-    logger.log_metrics({**metrics, "train/updates": progress.updates}, progress.frames)
+TRAIN_METRICS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+
+
+def _updates(agent: Agent, n: int, progress: Progress, logger, device, precision: str) -> None:
+    with autocast(device, precision):
+        for _ in range(max(1, n)):
+            out = update(agent.loss, agent.target, agent.optimizer, agent.buffer.sample().to(device))
+            progress.updates += 1
+    log_updates(logger, {k: out[k].item() for k in TRAIN_METRICS}, progress)
+
+
+def log_updates(logger, metrics: dict, progress: Progress) -> None:
+    logger.log_metrics(
+        {**{f"train/{k}": v for k, v in metrics.items()}, "train/updates": progress.updates}, progress.frames
+    )
+
+
+def autocast(device: torch.device, precision: str):
+    """``precision="bf16"``: the networks' matmuls in bfloat16 (torch autocast; weights, optimiser
+    state and the loss arithmetic stay float32); ``"fp32"``: nothing changes."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
 def _evaluate(agent: Agent, config: dict, progress: Progress, logger, writer, on_eval) -> dict:

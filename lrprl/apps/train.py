@@ -32,6 +32,7 @@ def main(cfg) -> float:
     import torch
 
     from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
+    from lrprl.ensemble import member_seeds, train_ensemble
     from lrprl.explain import during_training
     from lrprl.run import RunDirConflict, RunLocked, plain_config
     from lrprl.sac import train
@@ -42,13 +43,19 @@ def main(cfg) -> float:
         torch.set_num_threads(threads_per_job(hydra_cfg))
     run_dir = Path(hydra_cfg.runtime.output_dir)
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
+    seeds = member_seeds(plain_config(cfg))
     with one_line_errors("lrprl-train", errors, reraise=multirun):
-        result = train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))
-    print(
-        f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
-        f" -> {run_dir}"
-    )
-    return result["final_performance"]
+        if len(seeds) == 1:
+            results = {seeds[0]: train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))}
+        else:  # an ensemble: member k in <setting>/seed<k>, the job's own directory is the first's
+            dirs = {s: run_dir.parent / f"seed{s}" for s in seeds}
+            results = train_ensemble(cfg, dirs, on_eval_of=during_training)
+    for seed, result in results.items():
+        print(
+            f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
+            f" -> {run_dir.parent / f'seed{seed}'}"
+        )
+    return sum(r["final_performance"] for r in results.values()) / len(results)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,441 @@
+"""Seed ensembles: K independent SAC runs trained in one process, their updates batched.
+
+Each member is a whole run, built and kept exactly as :func:`lrprl.sac.train` builds a lone one:
+its own config (only the seed differs), env and eval env, collector, replay buffer, run
+directory (lock, ``result.json``, ``run.mcap``, ``checkpoints/``) and its own **RNG stream**
+(the global torch generator's state, swapped in whenever the member draws: collecting, sampling
+its batch, drawing its noise). Members share no data and no gradients; what they share is the
+arithmetic of the update. :class:`StackedSAC` stacks the members' parameters along a leading
+member axis ``k`` and computes all K SAC steps at once, the networks called through
+``torch.vmap`` over the stacked parameters (one batched matmul per layer instead of K small ones).
+
+The loss is TorchRL ``SACLoss``'s (v2: twin Q, no value net, automatic temperature), term for
+term, per member k on its own batch ``(s, a, r, s', terminated)``::
+
+    a' = tanh(μ(s') + σ(s') ε'),   ã = tanh(μ(s) + σ(s) ε),   ε', ε ~ N(0, I) from member k's stream
+    y     = r + γ (1 − terminated) min_i (Q̄_i(s', a') − α log π(a'|s'))            (no gradient)
+    J_Q   = mean_b Σ_i (Q_i(s, a) − y)²
+    J_π   = mean_b (α log π(ã|s) − min_i Q_i(s, ã))                                  (Q detached)
+    J_α   = mean_b (−log α · (log π(ã|s) + H̄)),     α = exp(log α) detached elsewhere
+    Adam on (ψ, θ, log α) — element-wise, so one Adam over stacked tensors is K Adams;
+    θ̄ ← lerp(θ̄, θ, τ)                                                            (SoftUpdate)
+
+Why not ``SACLoss`` under ``torch.vmap``: SACLoss draws ε', ε inside the loss from the global
+generator; under vmap all members would draw from one shared stream (``randomness="different"``),
+so a member's trajectory would depend on how many mates it has and where it sits. Here member k
+draws its batch, then ε', then ε — the order SACLoss draws them — from its own stream, so a seed
+trains the same in an ensemble of any size (tests: against SACLoss, and alone vs. with mates).
+
+A member whose loss is not finite is recorded ``diverged`` and leaves the stack; the others go
+on. Members done already are not retrained; members resumed at different frames train in
+groups of equal frame count (lockstep keeps one batched update per step).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from itertools import groupby
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torch.func import functional_call
+from torchrl.modules import TanhNormal
+from tqdm import tqdm
+
+from lrprl import run
+from lrprl.config import check_train
+from lrprl.envs import entity_graph, env_kwargs
+from lrprl.mcap_log import MCAPLogger
+from lrprl.sac import (
+    TRAIN_METRICS,
+    Agent,
+    DivergedError,
+    Progress,
+    _collector,
+    _end_of_batch,
+    _evaluate_the_fault,
+    _open_log,
+    _provenance,
+    _restore,
+    _start_from,
+    _store,
+    _write_result,
+    autocast,
+    build,
+    log_updates,
+    resolve_device,
+)
+
+
+def member_seeds(config: dict) -> list[int]:
+    """The seeds a job trains: ``seed … seed + ensemble.size − 1``."""
+    size = (config.get("ensemble") or {}).get("size", 1)
+    return list(range(config["seed"], config["seed"] + size))
+
+
+def _names(tensors: TensorDict, module: torch.nn.Module) -> list[str]:
+    """Each of ``tensors``' flattened keys as the name of ``module``'s parameter or buffer it
+    holds (SACLoss keys them relative to the TensorDictModule around ``module``)."""
+    names, out = [n for n, _ in (*module.named_parameters(), *module.named_buffers())], []
+    for key in tensors.keys():
+        match = [n for n in names if key == n or key.endswith("." + n)]
+        if len(match) != 1:
+            raise RuntimeError(f"cannot map SACLoss parameter {key!r} onto {type(module).__name__}")
+        out.append(match[0])
+    return out
+
+
+class StackedSAC:
+    """K members' SAC parameters stacked along dim 0, updated together (module docstring).
+
+    Built from the members' ``SACLoss`` and Adam (their current values and optimiser state);
+    :meth:`export` writes member k's slice back into them (for its collector, evaluations and
+    checkpoints, which stay the lone run's).
+    """
+
+    def __init__(self, agents: list[Agent], sac: dict, obs_keys: list, device: torch.device):
+        template = agents[0].loss
+        self.policy = template.actor_network.module[0].module  # the nn.Module inside the actor
+        self.qnet = template.qvalue_network.module
+        self.obs_keys, self.device, self.precision = obs_keys, device, sac["precision"]
+        self.gamma, self.weight = sac["gamma"], 1 - (1 - sac["tau"])  # SoftUpdate's lerp weight
+        self.target_entropy = float(template.target_entropy)
+        spec = agents[0].env.action_spec.space
+        self.low, self.high = spec.low.to(device), spec.high.to(device)
+        actor = template.actor_network_params.flatten_keys(".")
+        qvalue = template.qvalue_network_params.flatten_keys(".")
+        self.actor_names, self.q_names = _names(actor, self.policy), _names(qvalue, self.qnet)
+
+        def stacked(get, grad=True):
+            columns = list(zip(*map(get, agents)))  # buffers (the GN's aggregation matrices) get no grad
+            return [
+                torch.stack([t.detach() for t in ts]).requires_grad_(grad and ts[0].requires_grad)
+                for ts in columns
+            ]
+
+        self.actor = stacked(lambda a: a.loss.actor_network_params.flatten_keys(".").values())
+        self.q = stacked(lambda a: a.loss.qvalue_network_params.flatten_keys(".").values())
+        self.target = stacked(lambda a: a.loss.target_qvalue_network_params.flatten_keys(".").values(), False)
+        (self.log_alpha,) = stacked(lambda a: [a.loss.log_alpha])
+        self.optimizer = torch.optim.Adam(
+            [{"params": self.actor}, {"params": self.q}, {"params": [self.log_alpha]}], lr=sac["lr"]
+        )
+        self._load_optimizer([a.optimizer.state_dict() for a in agents])
+
+    @property
+    def size(self) -> int:
+        return self.log_alpha.shape[0]
+
+    def _load_optimizer(self, states: list[dict]) -> None:
+        """Stack the members' Adam moments (their step counts agree: members move in lockstep)."""
+        if not states[0]["state"]:
+            return
+        stacked = {}
+        for i, first in states[0]["state"].items():
+            if any(not torch.equal(s["state"][i]["step"], first["step"]) for s in states):
+                raise RuntimeError("ensemble members' optimisers are at different steps")
+            stacked[i] = {"step": first["step"].clone()}
+            for key in ("exp_avg", "exp_avg_sq"):
+                stacked[i][key] = torch.stack([s["state"][i][key] for s in states])
+        self.optimizer.load_state_dict(
+            {"state": stacked, "param_groups": self.optimizer.state_dict()["param_groups"]}
+        )
+
+    @torch.no_grad()
+    def export(self, k: int, agent: Agent, actor_only: bool = False) -> None:
+        """Write member ``k``'s parameters (all of its SAC state unless ``actor_only``) into ``agent``."""
+        loss = agent.loss
+        for dst, src in zip(loss.actor_network_params.flatten_keys(".").values(), self.actor):
+            dst.data.copy_(src[k])
+        if actor_only:
+            return
+        for dst, src in zip(loss.qvalue_network_params.flatten_keys(".").values(), self.q):
+            dst.data.copy_(src[k])
+        for dst, src in zip(loss.target_qvalue_network_params.flatten_keys(".").values(), self.target):
+            dst.data.copy_(src[k])
+        loss.log_alpha.data.copy_(self.log_alpha[k])
+        own = self.optimizer.state_dict()
+        if own["state"]:
+            state = agent.optimizer.state_dict()
+            state["state"] = {
+                i: {
+                    "step": s["step"].clone(),
+                    "exp_avg": s["exp_avg"][k].clone(),
+                    "exp_avg_sq": s["exp_avg_sq"][k].clone(),
+                }
+                for i, s in own["state"].items()
+            }
+            agent.optimizer.load_state_dict(state)
+
+    # -- the networks over the member axis ------------------------------------------------------
+    def _pi(self, params, obs):
+        def one(p, *x):
+            return functional_call(self.policy, dict(zip(self.actor_names, p)), x)
+
+        with autocast(self.device, self.precision):
+            loc, scale = torch.vmap(one)(params, *obs)
+        return loc.float(), scale.float()
+
+    def _q(self, params, obs, action):
+        """``Q_i(s, a)`` for both twins: ``[K, 2, B]``."""
+
+        def one(p, *x):
+            return functional_call(self.qnet, dict(zip(self.q_names, p)), x)
+
+        twins = torch.vmap(one, in_dims=(0, *[None] * (len(obs) + 1)))
+        with autocast(self.device, self.precision):
+            return torch.vmap(twins)(params, *obs, action).float().squeeze(-1)
+
+    def _sample(self, loc, scale, eps):
+        """TanhNormal's ``rsample_and_log_prob`` with the given ε (the actor's distribution)."""
+        dist = TanhNormal(loc, scale, low=self.low, high=self.high)
+        preimage = loc + eps * scale
+        transform = dist.transforms[0]
+        action = transform(preimage)
+        log_prob = dist.base_dist.log_prob(preimage) - transform.log_abs_det_jacobian(preimage, action).sum(
+            -1
+        )
+        return action, log_prob
+
+    def losses(self, batch: TensorDict, eps_next: torch.Tensor, eps: torch.Tensor) -> dict:
+        """The three SAC losses and the logged scalars of every member: each ``[K]``."""
+        obs = [batch.get(key) for key in self.obs_keys]
+        obs_next = [batch.get(("next", *((key,) if isinstance(key, str) else key))) for key in self.obs_keys]
+        alpha = self.log_alpha.detach().exp()[:, None]
+        with torch.no_grad():
+            a_next, logp_next = self._sample(*self._pi(self.actor, obs_next), eps_next)
+            q_next = self._q(self.target, obs_next, a_next) - (alpha * logp_next)[:, None]
+            reward = batch.get(("next", "reward")).squeeze(-1)
+            alive = (~batch.get(("next", "terminated"))).squeeze(-1).to(reward.dtype)
+            y = reward + self.gamma * alive * q_next.min(1).values
+        loss_q = (self._q(self.q, obs, batch.get("action")) - y[:, None]).pow(2).sum(1).mean(-1)
+        action, logp = self._sample(*self._pi(self.actor, obs), eps)
+        q_pi = self._q([p.detach() for p in self.q], obs, action).min(1).values
+        loss_actor = (alpha * logp - q_pi).mean(-1)
+        loss_alpha = (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
+        return {
+            "loss_actor": loss_actor,
+            "loss_qvalue": loss_q,
+            "loss_alpha": loss_alpha,
+            "alpha": alpha.squeeze(-1),
+            "entropy": -logp.detach().mean(-1),
+        }
+
+    def step(self, out: dict) -> None:
+        """One Adam step on every member's summed loss (their parameters are disjoint, so
+        ∂(Σ_k J_k)/∂θ_k = ∂J_k/∂θ_k), then the soft target update."""
+        total = (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).sum()
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        self.optimizer.step()
+        with torch.no_grad():
+            for target, source in zip(self.target, self.q):
+                if source.requires_grad:  # buffers (the GN's aggregation matrices) are constants
+                    target.lerp_(source, self.weight)
+
+
+@dataclass
+class Member:
+    """One run of the ensemble: a lone run's pieces plus its RNG stream."""
+
+    config: dict
+    chash: str
+    run_dir: Path
+    result: dict
+    agent: Agent
+    progress: Progress
+    state: dict | None
+    writer: object
+    on_eval: list
+    rng: torch.Tensor = field(default_factory=torch.get_rng_state)
+    collector: object = None
+    batches: object = None
+    logger: object = None
+
+    @contextmanager
+    def stream(self):
+        """Draw from this member's own generator state."""
+        torch.set_rng_state(self.rng)
+        try:
+            yield
+        finally:
+            self.rng = torch.get_rng_state()
+
+    def finish(self, status: str, final_k: int, error: str | None = None) -> None:
+        self.result.update(status=status, **self.progress.summary(final_k))
+        if error:
+            self.result["error"] = error
+        if self.collector is not None:
+            self.collector.shutdown()
+            self.collector = None
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+        _write_result(self.run_dir, self.result)
+
+
+def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: []) -> dict[int, dict]:
+    """Train the seeds of ``run_dirs`` (``{seed: run directory}``) together; ``{seed: result}``.
+
+    Every member behaves as :func:`lrprl.sac.train` with its seed: a ``done`` run with the same
+    config is returned untouched, a killed one resumes from its checkpoint, a run directory
+    held by another trainer or holding another config is refused before anything is written.
+    ``on_eval_of(config)`` gives a member's evaluation callbacks.
+    """
+    base = run.plain_config(cfg)
+    check_train(base)
+    env_kwargs(base)
+    device = resolve_device(base["device"])
+    if base["torch_threads"]:
+        torch.set_num_threads(base["torch_threads"])
+    results, todo = {}, []
+    with ExitStack() as held:
+        for seed, run_dir in run_dirs.items():
+            config = copy.deepcopy(base) | {"seed": seed}
+            source = run.source_run(config) if config.get("init_from") else None
+            run_dir = Path(run_dir)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            held.enter_context(run.lock(run_dir))
+            chash = run.config_hash(config)
+            previous = run.check(run_dir, chash)
+            if previous and previous.get("status") == "done":
+                results[seed] = previous
+            else:
+                todo.append((config, chash, run_dir, source))
+        members = [_member(*job, device, on_eval_of) for job in todo]
+        by_frames = sorted(members, key=lambda m: m.progress.frames)
+        for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
+            _train_together(list(group), device)
+        results.update({m.config["seed"]: m.result for m in members})
+    return {seed: results[seed] for seed in run_dirs}
+
+
+def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:
+    """Build a member as a lone run builds itself (same seed → same networks, same env)."""
+    graph_result = {"status": "running", "config_hash": chash, "config": config}
+    torch.manual_seed(config["seed"])
+    agent = build(config, device)
+    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
+    graph_result.update(entities=list(graph.entities), actions=list(graph.action_names))
+    if source is not None:
+        graph_result["init_from"] = _provenance(*source)
+    progress, state, skipped = _restore(agent, run_dir)
+    if state is None and source is not None:
+        _start_from(agent, source[0], config["init_buffer"])
+    writer = _open_log(run_dir, config, chash, progress.frames, skipped, graph_result.get("init_from"))
+    member = Member(config, chash, run_dir, graph_result, agent, progress, state, writer, on_eval_of(config))
+    member.logger = MCAPLogger(writer)
+    return member
+
+
+def _train_together(members: list[Member], device) -> None:
+    """Members at the same frame count, in lockstep: collect → store → one batched update per
+    step → evaluate / checkpoint, as :func:`lrprl.sac._loop` does for one."""
+    config = members[0].config
+    budget, final_k = config["budget"], config["budget"]["final_k"]
+    graph_only = config["net"]["kind"] == "gn"
+    active = []
+    try:
+        for m in members:
+            if m.progress.frames >= budget["total_frames"]:
+                m.finish("done", final_k)
+                continue
+            with m.stream():
+                m.collector = _collector(m.agent, m.config, m.progress, m.state, device)
+                m.batches = iter(m.collector)
+                _evaluate_the_fault(m.agent, m.config, m.progress, m.logger, m.writer, m.on_eval)
+            active.append(m)
+        if not active:
+            return
+        stack = StackedSAC([m.agent for m in active], config["sac"], _obs_keys(config), device)
+        start = active[0].progress.frames
+        bar = tqdm(total=budget["total_frames"], initial=start, disable=not config["progress"], unit="frame")
+        clock = [time.perf_counter(), start]
+        while active:
+            before = active[0].progress.frames
+            for k, m in enumerate(active):
+                stack.export(k, m.agent, actor_only=True)  # the member's policy collects
+                with m.stream():
+                    batch = next(m.batches)
+                _store(m.agent, batch.reshape(-1), m.progress, m.logger, graph_only)
+            if active[0].progress.frames > budget["init_random_frames"]:
+                n = max(1, round(batch.numel() * config["sac"]["utd"]))
+                stack, active = _updates(stack, active, n, device, final_k)
+            for k, m in enumerate(active):
+                stack.export(k, m.agent)
+                with m.stream():
+                    ticks = list(clock)
+                    _end_of_batch(
+                        m.agent,
+                        m.collector,
+                        m.config,
+                        m.chash,
+                        before,
+                        m.progress,
+                        m.logger,
+                        m.writer,
+                        m.run_dir,
+                        m.on_eval,
+                        ticks,
+                    )
+            clock[:] = [time.perf_counter(), active[0].progress.frames if active else before]
+            bar.update((active[0].progress.frames if active else before) - before)
+            if active and active[0].progress.frames >= budget["total_frames"]:
+                for m in active:
+                    m.finish("done", final_k)
+                active = []
+        bar.close()
+    except BaseException as e:
+        for m in members:
+            if m.result["status"] == "running":
+                m.finish("failed", final_k, f"{type(e).__name__}: {e}")
+        raise
+
+
+def _obs_keys(config: dict) -> list:
+    from lrprl.nets.builders import _obs_keys as keys
+
+    return keys(config["net"]["kind"])
+
+
+def _updates(stack: StackedSAC, active: list[Member], n: int, device, final_k: int):
+    """``n`` batched SAC steps; a member whose loss is not finite leaves (``diverged``)."""
+    for _ in range(n):
+        batches, eps_next, eps = [], [], []
+        for m in active:
+            with m.stream():  # the order SACLoss draws in: batch, ε' (for a'), ε (for ã)
+                batch = m.agent.buffer.sample()
+                shape = batch.get("action").shape
+                batches.append(batch.to(device))
+                eps_next.append(torch.empty(shape).normal_())
+                eps.append(torch.empty(shape).normal_())
+        batch, eps_next, eps = (
+            torch.stack(batches),
+            torch.stack(eps_next).to(device),
+            torch.stack(eps).to(device),
+        )
+        out = stack.losses(batch, eps_next, eps)
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        bad = ~torch.isfinite(total)
+        if bad.any():
+            keep = [k for k in range(len(active)) if not bad[k]]
+            for k in range(len(active)):
+                stack.export(k, active[k].agent)
+            for k in torch.nonzero(bad).flatten().tolist():
+                losses = {key: out[key][k].item() for key in ("loss_actor", "loss_qvalue", "loss_alpha")}
+                active[k].finish("diverged", final_k, str(DivergedError(f"non-finite SAC loss: {losses}")))
+            active = [active[k] for k in keep]
+            if not active:
+                return stack, active
+            stack = StackedSAC([m.agent for m in active], active[0].config["sac"], stack.obs_keys, device)
+            out = stack.losses(batch[keep], eps_next[keep], eps[keep])
+        stack.step(out)
+        for m in active:
+            m.progress.updates += 1
+    for k, m in enumerate(active):
+        log_updates(m.logger, {key: out[key][k].item() for key in TRAIN_METRICS}, m.progress)
+    return stack, active

@@ -1,0 +1,186 @@
+"""Seed ensembles: K runs in one process, each the run it would be alone."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from helpers import TINY, config
+
+from lrprl import run
+from lrprl.config import seed_starts
+from lrprl.ensemble import StackedSAC, _obs_keys, member_seeds, train_ensemble
+from lrprl.mcap_log import read_log
+from lrprl.sac import build, train, update
+
+SHORT = ["env=walker2d", "budget.total_frames=500", "budget.eval_every=250", "budget.checkpoint_every=250"]
+BIN = os.path.dirname(sys.executable)
+
+
+def filled_agent(cfg: dict, seed: int):
+    torch.manual_seed(seed)
+    agent = build(cfg, torch.device("cpu"))
+    drop = ["observation", ("next", "observation")] if cfg["net"]["kind"] == "gn" else []
+    agent.buffer.extend(agent.env.rollout(300, break_when_any_done=False).exclude(*drop))
+    return agent
+
+
+@pytest.mark.parametrize("net", ["mlp", "gn"])
+def test_the_stacked_update_is_torchrls_sacloss(net):
+    """Same batch and same draws: the batched losses equal SACLoss's, and after 3 steps every
+    parameter, target and Adam moment equals the lone update's."""
+    cfg = run.plain_config(config("env=walker2d", f"net={net}"))
+    lone, other = filled_agent(cfg, 0), filled_agent(cfg, 1)
+    stack = StackedSAC([filled_agent(cfg, 0), other], cfg["sac"], _obs_keys(cfg), torch.device("cpu"))
+    for step in range(3):
+        torch.manual_seed(100 + step)
+        batch = lone.buffer.sample()
+        state = torch.get_rng_state()
+        ref = update(lone.loss, lone.target, lone.optimizer, batch.clone())
+        torch.set_rng_state(state)
+        draws = [torch.empty(batch["action"].shape).normal_() for _ in range(2)]
+        noise = [torch.stack([d, torch.randn_like(d)]) for d in draws]  # member 1: other draws
+        out = stack.losses(torch.stack([batch, other.buffer.sample()]), *noise)
+        for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+            assert out[key][0].item() == pytest.approx(ref[key].item(), rel=1e-6, abs=1e-6), key
+        stack.step(out)
+    stack.export(0, other)  # member 0's state, written into an agent
+    for a, b in zip(lone.loss.state_dict().values(), other.loss.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    for a, b in zip(
+        lone.optimizer.state_dict()["state"].values(), other.optimizer.state_dict()["state"].values()
+    ):
+        for key in ("exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(a[key], b[key], rtol=1e-4, atol=1e-8)
+
+
+def curve(result):
+    return [(e["frame"], e["return"]) for e in result["eval_curve"]]
+
+
+def train_losses(run_dir):
+    return [
+        (m["frame"], m["loss_qvalue"], m["loss_actor"])
+        for m in read_log(run_dir / "run.mcap").topic("/train")
+    ]
+
+
+@pytest.fixture(scope="module")
+def ensemble_of_three(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ensemble")
+    results = train_ensemble(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
+    return root, results
+
+
+def test_a_member_trains_as_it_would_alone(ensemble_of_three, tmp_path):
+    root, results = ensemble_of_three
+    alone = train(config("net=mlp", *SHORT, "seed=1"), tmp_path / "alone")
+    assert all(r["status"] == "done" for r in results.values())
+    assert results[1]["config_hash"] == alone["config_hash"]  # the same run, wherever it trained
+    assert [f for f, _ in curve(results[1])] == [f for f, _ in curve(alone)] == [250, 500]
+    assert [r for _, r in curve(results[1])] == pytest.approx([r for _, r in curve(alone)], rel=1e-5)
+    mine, lone = train_losses(root / "seed1"), train_losses(tmp_path / "alone")
+    assert len(mine) == len(lone) >= 5  # 300 updates, logged after every batch of 50
+    assert [x for row in mine for x in row] == pytest.approx([x for row in lone for x in row], rel=1e-4)
+    assert curve(results[0]) != curve(results[1]) != curve(results[2])  # seeds differ
+    for seed in (0, 1, 2):  # each member has the lone run's files
+        folder = root / f"seed{seed}"
+        assert json.loads((folder / "result.json").read_text())["config"]["seed"] == seed
+        assert read_log(folder / "run.mcap").metadata["config"]
+        assert run.checkpoint_hash(folder) == results[seed]["config_hash"]
+
+
+def test_done_members_are_not_retrained_and_a_killed_ensemble_resumes_exactly(ensemble_of_three, tmp_path):
+    root, results = ensemble_of_three
+    done = {p: p.stat().st_mtime_ns for p in root.rglob("run.mcap")}
+    again = train_ensemble(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
+    assert {p: p.stat().st_mtime_ns for p in root.rglob("run.mcap")} == done
+    assert {s: curve(r) for s, r in again.items()} == {s: curve(r) for s, r in results.items()}
+
+    class Killed(Exception):
+        pass
+
+    def kill_after_the_first_checkpoint(frames, states, agent, writer):
+        if frames == 300:  # checkpoint at 250 already written
+            raise Killed
+
+    dirs = {s: tmp_path / f"seed{s}" for s in (0, 1, 2)}
+    with pytest.raises(Killed):
+        train_ensemble(
+            config("net=mlp", *SHORT, "budget.eval_every=150"),
+            dirs,
+            on_eval_of=lambda c: [kill_after_the_first_checkpoint],
+        )
+    assert json.loads((dirs[0] / "result.json").read_text())["status"] == "failed"
+    resumed = train_ensemble(config("net=mlp", *SHORT, "budget.eval_every=150"), dirs)
+    straight = train_ensemble(
+        config("net=mlp", *SHORT, "budget.eval_every=150"),
+        {s: tmp_path / "straight" / f"seed{s}" for s in (0, 1, 2)},
+    )
+    for seed in (0, 1, 2):
+        assert resumed[seed]["status"] == "done"
+        assert curve(resumed[seed]) == curve(straight[seed])  # bit for bit
+        assert read_log(dirs[seed] / "run.mcap").topic("/resume")
+
+
+def test_a_diverging_member_is_frozen_and_the_others_go_on(ensemble_of_three, tmp_path):
+    root, results = ensemble_of_three
+
+    def on_eval_of(config):
+        def poison(frames, states, agent, writer):  # seed 2's buffer turns NaN after its first eval
+            if config["seed"] == 2 and frames == 250:
+                agent.buffer.storage._storage.get(("next", "reward")).fill_(float("nan"))
+
+        return [poison]
+
+    out = train_ensemble(config("net=mlp", *SHORT), {s: tmp_path / f"seed{s}" for s in (0, 1, 2)}, on_eval_of)
+    assert out[2]["status"] == "diverged" and "non-finite" in out[2]["error"]
+    assert out[2]["frames"] == 300 and curve(out[2]) == curve(results[2])[:1]
+    for seed in (0, 1):  # its mates finish exactly as they did without it
+        assert out[seed]["status"] == "done" and curve(out[seed]) == curve(results[seed])
+    assert json.loads((tmp_path / "seed2" / "result.json").read_text())["status"] == "diverged"
+
+
+def test_bf16_autocast_stays_close_to_fp32():
+    cfg = run.plain_config(config("env=walker2d", "net=gn"))
+    agent = filled_agent(cfg, 0)
+    stacks = {
+        p: StackedSAC([agent], cfg["sac"] | {"precision": p}, _obs_keys(cfg), torch.device("cpu"))
+        for p in ("fp32", "bf16")
+    }
+    batch = torch.stack([agent.buffer.sample()])
+    noise = [torch.randn(batch["action"].shape) for _ in range(2)]
+    out = {p: s.losses(batch, *noise) for p, s in stacks.items()}
+    for key in ("loss_actor", "loss_qvalue"):
+        assert out["bf16"][key].item() != out["fp32"][key].item()  # it did compute in bf16
+        assert out["bf16"][key].item() == pytest.approx(out["fp32"][key].item(), rel=0.05, abs=0.05)
+
+
+@pytest.mark.fast
+def test_seeds_pack_into_ensembles_that_divide_them():
+    assert seed_starts(30, 10) == "range(0,30,10)" and seed_starts(30, 1) == "range(0,30,1)"
+    with pytest.raises(ValueError, match="valid: 1, 2, 3, 5, 6, 10, 15, 30"):
+        seed_starts(30, 7)
+    assert member_seeds({"seed": 4, "ensemble": {"size": 3}}) == [4, 5, 6]
+    assert member_seeds({"seed": 4}) == [4]
+
+
+def test_a_sweep_packs_seeds_into_one_job_per_setting(tmp_path):
+    sweep = tmp_path / "sweep"
+    cmd = [
+        os.path.join(BIN, "lrprl-train"), "-m", *TINY, "net=mlp", "env=fetch_reach",
+        "hydra/launcher=submitit_local_preset", "ensemble.size=2", "seed=0", "setting=standard,block:wrist_roll",
+        f"hydra.sweep.dir={sweep}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = {
+        str(p.parent.relative_to(sweep)): json.loads(p.read_text()) for p in sweep.rglob("result.json")
+    }
+    assert sorted(results) == [
+        f"fetch_reach/mlp/{tag}/seed{s}" for tag in ("block-lock-wrist_roll", "standard") for s in (0, 1)
+    ]
+    assert all(r["status"] == "done" for r in results.values())
+    assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2  # one job per setting
