@@ -110,17 +110,25 @@ class StackedSAC:
         qvalue = template.qvalue_network_params.flatten_keys(".")
         self.actor_names, self.q_names = _names(actor, self.policy), _names(qvalue, self.qnet)
 
-        def stacked(get, grad=True):
-            columns = list(zip(*map(get, agents)))  # buffers (the GN's aggregation matrices) get no grad
+        def stacked(get, dims, grad=True):
+            """Parameters stacked ``[K, …]`` (``dims`` 0); buffers (``None``: the GN's aggregation
+            matrices, the same constants in every member) kept once and shared by vmap."""
+            columns = list(zip(*map(get, agents)))
             return [
-                torch.stack([t.detach() for t in ts]).requires_grad_(grad and ts[0].requires_grad)
-                for ts in columns
+                torch.stack([t.detach() for t in ts]).requires_grad_(grad) if dim == 0 else ts[0].detach()
+                for ts, dim in zip(columns, dims)
             ]
 
-        self.actor = stacked(lambda a: a.loss.actor_network_params.flatten_keys(".").values())
-        self.q = stacked(lambda a: a.loss.qvalue_network_params.flatten_keys(".").values())
-        self.target = stacked(lambda a: a.loss.target_qvalue_network_params.flatten_keys(".").values(), False)
-        (self.log_alpha,) = stacked(lambda a: [a.loss.log_alpha])
+        def dims(tensors):
+            return [0 if t.requires_grad else None for t in tensors.flatten_keys(".").values()]
+
+        self.actor_dims, self.q_dims = dims(template.actor_network_params), dims(template.qvalue_network_params)
+        self.actor = stacked(lambda a: a.loss.actor_network_params.flatten_keys(".").values(), self.actor_dims)
+        self.q = stacked(lambda a: a.loss.qvalue_network_params.flatten_keys(".").values(), self.q_dims)
+        self.target = stacked(
+            lambda a: a.loss.target_qvalue_network_params.flatten_keys(".").values(), self.q_dims, False
+        )
+        (self.log_alpha,) = stacked(lambda a: [a.loss.log_alpha], [0])
         self.optimizer = torch.optim.Adam(
             [{"params": self.actor}, {"params": self.q}, {"params": [self.log_alpha]}], lr=sac["lr"]
         )
@@ -149,14 +157,18 @@ class StackedSAC:
     def export(self, k: int, agent: Agent, actor_only: bool = False) -> None:
         """Write member ``k``'s parameters (all of its SAC state unless ``actor_only``) into ``agent``."""
         loss = agent.loss
-        for dst, src in zip(loss.actor_network_params.flatten_keys(".").values(), self.actor):
-            dst.data.copy_(src[k])
+        pairs = [(loss.actor_network_params, self.actor, self.actor_dims)]
+        if not actor_only:
+            pairs += [
+                (loss.qvalue_network_params, self.q, self.q_dims),
+                (loss.target_qvalue_network_params, self.target, self.q_dims),
+            ]
+        for tensors, stacked, dims in pairs:
+            for dst, src, dim in zip(tensors.flatten_keys(".").values(), stacked, dims):
+                if dim == 0:  # (buffers are the member's own constants already)
+                    dst.data.copy_(src[k])
         if actor_only:
             return
-        for dst, src in zip(loss.qvalue_network_params.flatten_keys(".").values(), self.q):
-            dst.data.copy_(src[k])
-        for dst, src in zip(loss.target_qvalue_network_params.flatten_keys(".").values(), self.target):
-            dst.data.copy_(src[k])
         loss.log_alpha.data.copy_(self.log_alpha[k])
         own = self.optimizer.state_dict()
         if own["state"]:
@@ -177,7 +189,7 @@ class StackedSAC:
             return functional_call(self.policy, dict(zip(self.actor_names, p)), x)
 
         with autocast(self.device, self.precision):
-            loc, scale = torch.vmap(one)(params, *obs)
+            loc, scale = torch.vmap(one, in_dims=(self.actor_dims, *[0] * len(obs)))(params, *obs)
         return loc.float(), scale.float()
 
     def _q(self, params, obs, action):
@@ -186,9 +198,10 @@ class StackedSAC:
         def one(p, *x):
             return functional_call(self.qnet, dict(zip(self.q_names, p)), x)
 
-        twins = torch.vmap(one, in_dims=(0, *[None] * (len(obs) + 1)))
+        twins = torch.vmap(one, in_dims=(0, *[None] * (len(obs) + 1)))  # every Q tensor is [2, …]
+        members = torch.vmap(twins, in_dims=(self.q_dims, *[0] * (len(obs) + 1)))
         with autocast(self.device, self.precision):
-            return torch.vmap(twins)(params, *obs, action).float().squeeze(-1)
+            return members(params, *obs, action).float().squeeze(-1)
 
     def _sample(self, loc, scale, eps):
         """TanhNormal's ``rsample_and_log_prob`` with the given ε (the actor's distribution)."""
@@ -234,7 +247,7 @@ class StackedSAC:
         self.optimizer.step()
         with torch.no_grad():
             for target, source in zip(self.target, self.q):
-                if source.requires_grad:  # buffers (the GN's aggregation matrices) are constants
+                if source.requires_grad:  # (buffers are constants)
                     target.lerp_(source, self.weight)
 
 

@@ -36,7 +36,11 @@ class ValidateSweep(Callback):
         from lrprl.envs import env_kwargs
         from lrprl.run import plain_config
 
-        jobs = job_overrides(config)
+        try:
+            jobs = job_overrides(config)
+        except Exception as e:  # a sweeper value that cannot be resolved, e.g. a bad ensemble.size
+            cause = str(e.__cause__ or e).splitlines()[0]
+            raise SystemExit(f"lrprl: the sweep cannot be expanded, no job was started: {cause}") from None
         distinct = {tuple(o for o in job if o.split("=", 1)[0].lstrip("+~") not in SEED_KEYS) for job in jobs}
         errors = []
         for job in sorted(distinct):

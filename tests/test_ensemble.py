@@ -184,3 +184,14 @@ def test_a_sweep_packs_seeds_into_one_job_per_setting(tmp_path):
     ]
     assert all(r["status"] == "done" for r in results.values())
     assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2  # one job per setting
+
+
+def test_an_ensemble_size_that_does_not_divide_the_seeds_stops_the_sweep_before_any_job(tmp_path):
+    cmd = [
+        os.path.join(BIN, "lrprl-train"), "-m", "+experiment=fetch_reach_evaluation", "ensemble.size=3",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1
+    assert "ensemble.size=3 does not divide the sweep's 10 seeds; valid: 1, 2, 5, 10" in proc.stderr
+    assert not (tmp_path / "sweep" / "fetch_reach").exists()

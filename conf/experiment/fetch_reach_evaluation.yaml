@@ -7,8 +7,10 @@ defaults:
   - override /budget: paper
 
 sweep_name: fetch_reach_evaluation
+ensemble:
+  size: 10   # seeds trained together per job (lrprl.ensemble; 1 = one process per run)
 hydra:
   sweeper:
     params:
-      seed: range(10)
+      seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job
       setting: ${lrprl.all_settings:${env.name}}   # standard + every occlusion + every blocking

@@ -11,8 +11,10 @@ defaults:
 sweep_name: walker2d_evaluation
 env:
   max_episode_steps: 200
+ensemble:
+  size: 10   # seeds trained together per job (lrprl.ensemble; 1 = one process per run)
 hydra:
   sweeper:
     params:
-      seed: range(30)
+      seed: ${lrprl.seed_starts:30,${ensemble.size}}   # 30 seeds, ensemble.size per job
       setting: ${lrprl.all_settings:${env.name}}   # standard + every occlusion + every blocking
