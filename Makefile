@@ -82,6 +82,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/train_throughput.py
 	$(PY) bench/lrp_throughput.py
+	$(PY) bench/ensemble_throughput.py
 
 # The same benchmark plus Stable-Baselines3's SAC, from a side environment (.venv-sb3) that sees
 # .venv's packages and adds only SB3 (and pandas) on top.

@@ -1,8 +1,13 @@
-"""Per-agent SAC updates/s: K lone agents (TorchRL ``SACLoss``, one after the other, as K
-processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap),
-fp32 and bf16 autocast, on Walker2d, batch 256.
+"""Seed ensembles against lone runs, on Walker2d, batch 256, measured in the same run.
 
-    python bench/ensemble_throughput.py [--sizes 1 4 16] [--nets mlp gn] [--updates 20] [--device cpu]
+    python bench/ensemble_throughput.py [--sizes 1 4 16] [--nets mlp gn mlp64] [--updates 20] [--device cpu]
+    python bench/ensemble_throughput.py --loop [--sizes 8] [--frames 1500] [--nets mlp mlp64]
+
+Default: per-agent SAC updates/s of K lone agents (TorchRL ``SACLoss``, one after the other, as
+K processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap), fp32
+and bf16 autocast. ``--loop``: agent-frames/s of whole training runs (collect, store, UTD-1
+updates, evaluations off), K seeds as today's joblib launcher runs them (2 single-agent
+processes, 1 thread each) vs one ensemble of K in one process (all threads).
 
 Each timing includes what a training step does around the arithmetic: every member samples its
 batch from its own replay buffer in its own RNG stream. Blocks are interleaved and the median is
@@ -12,23 +17,56 @@ reported; ``ratio`` is ensemble/lone per-agent updates per second, measured in t
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 
 from lrprl.config import TrainConfig
-from lrprl.ensemble import Member, StackedSAC, _obs_keys, _updates
+from lrprl.ensemble import Member, StackedSAC, _obs_keys, _updates, train_ensemble
 from lrprl.run import plain_config
-from lrprl.sac import Progress, build, update
+from lrprl.sac import Progress, build, train, update
 
 
 def config(net: str, device: str, precision: str = "fp32") -> dict:
+    """``net``: mlp (256-256), mlp64 (64-64) or gn (256/128)."""
     cfg = OmegaConf.structured(TrainConfig)
-    cfg.env.name, cfg.net.kind, cfg.device, cfg.sac.buffer_size = "walker2d", net, device, 10_000
-    cfg.sac.precision = precision
+    cfg.env.name, cfg.net.kind, cfg.device, cfg.sac.buffer_size = (
+        "walker2d",
+        net.removesuffix("64"),
+        device,
+        10_000,
+    )
+    if net == "mlp64":
+        cfg.net.mlp_hidden = [64, 64]
+    cfg.sac.precision, cfg.progress = precision, False
     return plain_config(cfg)
+
+
+def _lone_run(args) -> None:
+    cfg, seeds, root = args
+    torch.set_num_threads(1)
+    for seed in seeds:
+        train(OmegaConf.create(cfg | {"seed": seed}), f"{root}/lone/seed{seed}")
+
+
+def loop(net: str, k: int, frames: int, device: str) -> tuple[float, float]:
+    """Agent-frames/s: K seeds in 2 single-agent processes, and in one ensemble."""
+    cfg = config(net, device)
+    cfg["budget"] |= {"total_frames": frames, "init_random_frames": frames // 3, "eval_every": 0,
+                      "checkpoint_every": 0, "frames_per_batch": 50}  # fmt: skip
+    with tempfile.TemporaryDirectory() as root:
+        start = time.perf_counter()
+        with multiprocessing.get_context("spawn").Pool(2) as pool:
+            pool.map(_lone_run, [(cfg, list(range(k))[i::2], root) for i in range(2)])
+        lone_rate = k * frames / (time.perf_counter() - start)
+        start = time.perf_counter()
+        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"ens/seed{s}" for s in range(k)})
+        return lone_rate, k * frames / (time.perf_counter() - start)
 
 
 def agents(cfg: dict, k: int, device) -> list:
@@ -71,10 +109,21 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--loop", action="store_true", help="whole training runs, against 2 lone processes")
+    p.add_argument("--frames", type=int, default=1500, help="--loop: frames per agent")
     args = p.parse_args()
     device = torch.device(args.device)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {device}")
-    print(f"{'net':4} {'K':>3} {'lone/s':>8} {'fp32/s':>8} {'bf16/s':>8} {'fp32/lone':>9} {'bf16/lone':>9}")
+    if args.loop:
+        print(
+            f"{'net':6} {'K':>3} {'2 lone procs':>13} {'ensemble':>9} {'ratio':>6}   (agent-frames/s, {args.frames} frames each)"
+        )
+        for net in args.nets:
+            for k in args.sizes:
+                lone_rate, ens_rate = loop(net, k, args.frames, args.device)
+                print(f"{net:6} {k:>3} {lone_rate:>13.1f} {ens_rate:>9.1f} {ens_rate / lone_rate:>6.2f}")
+        return
+    print(f"{'net':6} {'K':>3} {'lone/s':>8} {'fp32/s':>8} {'bf16/s':>8} {'fp32/lone':>9} {'bf16/lone':>9}")
     for net in args.nets:
         for k in args.sizes:
             cfg = config(net, args.device)
@@ -94,7 +143,7 @@ def main() -> None:
                     times[prec].append(ensemble(stack, members, args.updates, device))
             med = {key: statistics.median(v) for key, v in times.items()}
             print(
-                f"{net:4} {k:>3} {med['lone']:>8.1f} {med['fp32']:>8.1f} {med['bf16']:>8.1f}"
+                f"{net:6} {k:>3} {med['lone']:>8.1f} {med['fp32']:>8.1f} {med['bf16']:>8.1f}"
                 f" {med['fp32'] / med['lone']:>9.2f} {med['bf16'] / med['lone']:>9.2f}"
             )
 
