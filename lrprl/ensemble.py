@@ -56,6 +56,7 @@ from lrprl.sac import (
     DivergedError,
     Progress,
     _collector,
+    _crossed,
     _end_of_batch,
     _evaluate_the_fault,
     _open_log,
@@ -122,8 +123,13 @@ class StackedSAC:
         def dims(tensors):
             return [0 if t.requires_grad else None for t in tensors.flatten_keys(".").values()]
 
-        self.actor_dims, self.q_dims = dims(template.actor_network_params), dims(template.qvalue_network_params)
-        self.actor = stacked(lambda a: a.loss.actor_network_params.flatten_keys(".").values(), self.actor_dims)
+        self.actor_dims, self.q_dims = (
+            dims(template.actor_network_params),
+            dims(template.qvalue_network_params),
+        )
+        self.actor = stacked(
+            lambda a: a.loss.actor_network_params.flatten_keys(".").values(), self.actor_dims
+        )
         self.q = stacked(lambda a: a.loss.qvalue_network_params.flatten_keys(".").values(), self.q_dims)
         self.target = stacked(
             lambda a: a.loss.target_qvalue_network_params.flatten_keys(".").values(), self.q_dims, False
@@ -329,18 +335,18 @@ def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: [])
 
 def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:
     """Build a member as a lone run builds itself (same seed → same networks, same env)."""
-    graph_result = {"status": "running", "config_hash": chash, "config": config}
+    result = {"status": "running", "config_hash": chash, "config": config}
     torch.manual_seed(config["seed"])
     agent = build(config, device)
     graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
-    graph_result.update(entities=list(graph.entities), actions=list(graph.action_names))
+    result.update(entities=list(graph.entities), actions=list(graph.action_names))
     if source is not None:
-        graph_result["init_from"] = _provenance(*source)
+        result["init_from"] = _provenance(*source)
     progress, state, skipped = _restore(agent, run_dir)
     if state is None and source is not None:
         _start_from(agent, source[0], config["init_buffer"])
-    writer = _open_log(run_dir, config, chash, progress.frames, skipped, graph_result.get("init_from"))
-    member = Member(config, chash, run_dir, graph_result, agent, progress, state, writer, on_eval_of(config))
+    writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
+    member = Member(config, chash, run_dir, result, agent, progress, state, writer, on_eval_of(config))
     member.logger = MCAPLogger(writer)
     return member
 
@@ -378,26 +384,16 @@ def _train_together(members: list[Member], device) -> None:
             if active[0].progress.frames > budget["init_random_frames"]:
                 n = max(1, round(batch.numel() * config["sac"]["utd"]))
                 stack, active = _updates(stack, active, n, device, final_k)
+            frames = before + batch.numel()  # every member's count: they move in lockstep
+            full = _crossed(before, frames, budget["checkpoint_every"]) or frames >= budget["total_frames"]
             for k, m in enumerate(active):
-                stack.export(k, m.agent)
+                stack.export(k, m.agent, actor_only=not full)  # all of it only for a checkpoint
                 with m.stream():
-                    ticks = list(clock)
-                    _end_of_batch(
-                        m.agent,
-                        m.collector,
-                        m.config,
-                        m.chash,
-                        before,
-                        m.progress,
-                        m.logger,
-                        m.writer,
-                        m.run_dir,
-                        m.on_eval,
-                        ticks,
-                    )
-            clock[:] = [time.perf_counter(), active[0].progress.frames if active else before]
-            bar.update((active[0].progress.frames if active else before) - before)
-            if active and active[0].progress.frames >= budget["total_frames"]:
+                    ends = (m.config, m.chash, before, m.progress, m.logger, m.writer, m.run_dir, m.on_eval)
+                    _end_of_batch(m.agent, m.collector, *ends, list(clock))
+            clock[:] = [time.perf_counter(), frames]
+            bar.update(frames - before)
+            if frames >= budget["total_frames"]:
                 for m in active:
                     m.finish("done", final_k)
                 active = []
