@@ -6,8 +6,9 @@
 Default: per-agent SAC updates/s of K lone agents (TorchRL ``SACLoss``, one after the other, as
 K processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap), fp32
 and bf16 autocast. ``--loop``: agent-frames/s of whole training runs (collect, store, UTD-1
-updates, evaluations off), K seeds as today's joblib launcher runs them (2 single-agent
-processes, 1 thread each) vs one ensemble of K in one process (all threads).
+updates, evaluations off) of K seeds as today's joblib launcher runs them (2 single-agent
+processes, 1 thread each), against 2 processes of K/2-member ensembles (what a sweep on the
+local launcher does with ``ensemble.size=K/2``) and one K-member ensemble (all threads).
 
 Each timing includes what a training step does around the arithmetic: every member samples its
 batch from its own replay buffer in its own RNG stream. Blocks are interleaved and the median is
@@ -47,26 +48,35 @@ def config(net: str, device: str, precision: str = "fp32") -> dict:
     return plain_config(cfg)
 
 
-def _lone_run(args) -> None:
-    cfg, seeds, root = args
+def _runs(args) -> None:
+    """One process of the baseline (its seeds one after the other) or of the ensemble side."""
+    cfg, seeds, root, together = args
     torch.set_num_threads(1)
-    for seed in seeds:
-        train(OmegaConf.create(cfg | {"seed": seed}), f"{root}/lone/seed{seed}")
+    if together:
+        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"seed{s}" for s in seeds})
+    else:
+        for seed in seeds:
+            train(OmegaConf.create(cfg | {"seed": seed}), Path(root) / f"seed{seed}")
 
 
-def loop(net: str, k: int, frames: int, device: str) -> tuple[float, float]:
-    """Agent-frames/s: K seeds in 2 single-agent processes, and in one ensemble."""
+def loop(net: str, k: int, frames: int, device: str) -> dict[str, float]:
+    """Agent-frames/s of K seeds: in 2 single-agent processes (joblib's way), in 2 processes of
+    K/2-member ensembles (a sweep on the local launcher), and in one K-member ensemble."""
     cfg = config(net, device)
     cfg["budget"] |= {"total_frames": frames, "init_random_frames": frames // 3, "eval_every": 0,
                       "checkpoint_every": 0, "frames_per_batch": 50}  # fmt: skip
+    rates = {}
     with tempfile.TemporaryDirectory() as root:
+        for name, together in (("lone x2", False), ("ensemble x2", True)):
+            start = time.perf_counter()
+            with multiprocessing.get_context("spawn").Pool(2) as pool:
+                jobs = [(cfg, list(range(k))[i::2], f"{root}/{name}", together) for i in range(2)]
+                pool.map(_runs, jobs)
+            rates[name] = k * frames / (time.perf_counter() - start)
         start = time.perf_counter()
-        with multiprocessing.get_context("spawn").Pool(2) as pool:
-            pool.map(_lone_run, [(cfg, list(range(k))[i::2], root) for i in range(2)])
-        lone_rate = k * frames / (time.perf_counter() - start)
-        start = time.perf_counter()
-        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"ens/seed{s}" for s in range(k)})
-        return lone_rate, k * frames / (time.perf_counter() - start)
+        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"one/seed{s}" for s in range(k)})
+        rates["ensemble x1"] = k * frames / (time.perf_counter() - start)
+    return rates
 
 
 def agents(cfg: dict, k: int, device) -> list:
