@@ -271,6 +271,8 @@ class Member:
     writer: object
     on_eval: list
     rng: torch.Tensor = field(default_factory=torch.get_rng_state)
+    cuda: torch.device | None = None  # the GPU the networks are on, if any: its generator is swapped too
+    cuda_rng: torch.Tensor | None = None
     collector: object = None
     batches: object = None
     logger: object = None
@@ -279,10 +281,14 @@ class Member:
     def stream(self):
         """Draw from this member's own generator state."""
         torch.set_rng_state(self.rng)
+        if self.cuda_rng is not None:
+            torch.cuda.set_rng_state(self.cuda_rng, self.cuda)
         try:
             yield
         finally:
             self.rng = torch.get_rng_state()
+            if self.cuda_rng is not None:
+                self.cuda_rng = torch.cuda.get_rng_state(self.cuda)
 
     def finish(self, status: str, final_k: int, error: str | None = None) -> None:
         self.result.update(status=status, **self.progress.summary(final_k))
@@ -348,6 +354,8 @@ def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:
     writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
     member = Member(config, chash, run_dir, result, agent, progress, state, writer, on_eval_of(config))
     member.logger = MCAPLogger(writer)
+    if device.type == "cuda":
+        member.cuda, member.cuda_rng = device, torch.cuda.get_rng_state(device)
     return member
 
 
