@@ -48,7 +48,7 @@ from tqdm import tqdm
 
 from lrprl import run
 from lrprl.config import check_train
-from lrprl.envs import entity_graph, env_kwargs
+from lrprl.envs import env_kwargs
 from lrprl.mcap_log import MCAPLogger
 from lrprl.sac import (
     TRAIN_METRICS,
@@ -59,16 +59,13 @@ from lrprl.sac import (
     _crossed,
     _end_of_batch,
     _evaluate_the_fault,
-    _open_log,
-    _provenance,
-    _restore,
-    _start_from,
     _store,
     _write_result,
     autocast,
-    build,
     log_updates,
+    new_result,
     resolve_device,
+    start,
 )
 
 
@@ -341,17 +338,8 @@ def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: [])
 
 def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:
     """Build a member as a lone run builds itself (same seed → same networks, same env)."""
-    result = {"status": "running", "config_hash": chash, "config": config}
-    torch.manual_seed(config["seed"])
-    agent = build(config, device)
-    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
-    result.update(entities=list(graph.entities), actions=list(graph.action_names))
-    if source is not None:
-        result["init_from"] = _provenance(*source)
-    progress, state, skipped = _restore(agent, run_dir)
-    if state is None and source is not None:
-        _start_from(agent, source[0], config["init_buffer"])
-    writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
+    result = new_result(config, chash, source)
+    agent, progress, state, writer = start(config, chash, run_dir, device, source, result)
     member = Member(config, chash, run_dir, result, agent, progress, state, writer, on_eval_of(config))
     member.logger = MCAPLogger(writer)
     if device.type == "cuda":

@@ -186,22 +186,13 @@ def train(cfg, run_dir, on_eval: list[OnEval] = ()) -> dict:
 
 
 def _train(config: dict, chash: str, run_dir: Path, device, on_eval, source) -> dict:
-    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
-    result = {"status": "running", "config_hash": chash, "config": config}
-    result.update(entities=list(graph.entities), actions=list(graph.action_names))
-    if source is not None:
-        result["init_from"] = _provenance(*source)
+    result = new_result(config, chash, source)
     progress, writer = Progress(), None
     final_k = config["budget"]["final_k"]
     try:
         if config["torch_threads"]:
             torch.set_num_threads(config["torch_threads"])
-        torch.manual_seed(config["seed"])
-        agent = build(config, device)
-        progress, state, skipped = _restore(agent, run_dir)
-        if state is None and source is not None:
-            _start_from(agent, source[0], config["init_buffer"])
-        writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
+        agent, progress, state, writer = start(config, chash, run_dir, device, source, result)
         _loop(agent, config, chash, progress, state, writer, run_dir, on_eval, device)
         result.update(status="done", **progress.summary(final_k))
     except DivergedError as e:
@@ -214,6 +205,28 @@ def _train(config: dict, chash: str, run_dir: Path, device, on_eval, source) -> 
             writer.close()
         _write_result(run_dir, result)
     return result
+
+
+def new_result(config: dict, chash: str, source) -> dict:
+    """A run's ``result.json`` while it trains (:mod:`lrprl.run`)."""
+    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
+    result = {"status": "running", "config_hash": chash, "config": config}
+    result.update(entities=list(graph.entities), actions=list(graph.action_names))
+    if source is not None:
+        result["init_from"] = _provenance(*source)
+    return result
+
+
+def start(config: dict, chash: str, run_dir: Path, device, source, result: dict):
+    """Seed, build, restore the last checkpoint (or start from ``source``) and open the log:
+    ``(agent, progress, checkpoint state or None, log writer)``, ready for the loop."""
+    torch.manual_seed(config["seed"])
+    agent = build(config, device)
+    progress, state, skipped = _restore(agent, run_dir)
+    if state is None and source is not None:
+        _start_from(agent, source[0], config["init_buffer"])
+    writer = _open_log(run_dir, config, chash, progress.frames, skipped, result.get("init_from"))
+    return agent, progress, state, writer
 
 
 def _write_result(run_dir: Path, result: dict) -> None:
