@@ -125,13 +125,16 @@ def main() -> None:
     device = torch.device(args.device)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {device}")
     if args.loop:
-        print(
-            f"{'net':6} {'K':>3} {'2 lone procs':>13} {'ensemble':>9} {'ratio':>6}   (agent-frames/s, {args.frames} frames each)"
-        )
+        print(f"agent-frames/s, {args.frames} frames per agent; ratios against 2 lone processes")
+        print(f"{'net':6} {'K':>3} {'lone x2':>8} {'ens x2':>8} {'ens x1':>8} {'x2/lone':>8} {'x1/lone':>8}")
         for net in args.nets:
             for k in args.sizes:
-                lone_rate, ens_rate = loop(net, k, args.frames, args.device)
-                print(f"{net:6} {k:>3} {lone_rate:>13.1f} {ens_rate:>9.1f} {ens_rate / lone_rate:>6.2f}")
+                r = loop(net, k, args.frames, args.device)
+                base = r["lone x2"]
+                print(
+                    f"{net:6} {k:>3} {base:>8.1f} {r['ensemble x2']:>8.1f} {r['ensemble x1']:>8.1f}"
+                    f" {r['ensemble x2'] / base:>8.2f} {r['ensemble x1'] / base:>8.2f}"
+                )
         return
     print(f"{'net':6} {'K':>3} {'lone/s':>8} {'fp32/s':>8} {'bf16/s':>8} {'fp32/lone':>9} {'bf16/lone':>9}")
     for net in args.nets:
