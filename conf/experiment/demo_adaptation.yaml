@@ -22,6 +22,6 @@ hydra:
     subdir: ${lrprl.origin:${init_from}}/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
   sweeper:
     params:
-      seed: range(2)
+      seed: ${lrprl.seed_starts:2,${ensemble.size}}   # 2 seeds, ensemble.size per job
       setting: block:shoulder_lift,block:elbow_flex,block:wrist_flex
       init_from: multirun/demo_explanation,null

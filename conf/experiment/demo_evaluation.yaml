@@ -14,8 +14,10 @@ net:
 sac:
   batch_size: 128
 progress: false
+ensemble:
+  size: 2   # both seeds of a setting in one job: 3 min 22 s for the sweep vs 3 min 50 s one per job
 hydra:
   sweeper:
     params:
-      seed: range(2)
+      seed: ${lrprl.seed_starts:2,${ensemble.size}}   # 2 seeds, ensemble.size per job
       setting: ${lrprl.all_settings:${env.name}}   # standard + every occlusion + every blocking

@@ -18,4 +18,4 @@ explain_during_training: true
 hydra:
   sweeper:
     params:
-      seed: range(2)
+      seed: ${lrprl.seed_starts:2,${ensemble.size}}   # 2 seeds, ensemble.size per job

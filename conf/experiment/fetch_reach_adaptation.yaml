@@ -19,6 +19,6 @@ hydra:
     subdir: ${lrprl.origin:${init_from}}/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
   sweeper:
     params:
-      seed: range(10)
+      seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job
       setting: ${lrprl.all_settings:${env.name},block}   # every blocking
       init_from: multirun/fetch_reach_explanation,null          # adapted | scratch

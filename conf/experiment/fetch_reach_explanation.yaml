@@ -11,4 +11,4 @@ explain_during_training: true
 hydra:
   sweeper:
     params:
-      seed: range(10)
+      seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job
