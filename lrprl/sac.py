@@ -12,7 +12,7 @@ first ``init_random_frames``) → store them → ``utd`` updates per frame (:fun
 step on the three losses) → every ``eval_every`` frames evaluate ``eval_episodes`` episodes of the
 deterministic policy ``a = tanh(μ(s))`` (:func:`evaluate`; ``on_eval`` callbacks see the visited
 states) → every ``checkpoint_every`` frames checkpoint. The files of a run are
-:mod:`lrprl.run`'s contract.
+:mod:`lrprl.run`'s contract; :mod:`lrprl.ensemble` trains K such runs in one process.
 """
 
 from __future__ import annotations
