@@ -91,4 +91,6 @@ def test_evaluation_sweeps_generate_every_setting_of_their_robot(experiment, rob
     assert settings == {str(s) for s in all_settings(entity_graph(robot))}
     size = cfg.ensemble.size  # seeds packed into ensembles: one job per setting and K seeds
     assert size > 1 and len(jobs) == len(settings) * seeds // size
-    assert {o for job in jobs for o in job if o.startswith("seed=")} == {f"seed={s}" for s in range(0, seeds, size)}
+    assert {o for job in jobs for o in job if o.startswith("seed=")} == {
+        f"seed={s}" for s in range(0, seeds, size)
+    }
