@@ -165,3 +165,21 @@ def test_recovery_substitution_and_fault_faithfulness_on_fixed_numbers():
     assert adaptation.recovery(-5.0, -5.0, -4.0) != adaptation.recovery(
         -5.0, -5.0, -4.0
     )  # NaN: nothing was lost
+
+
+def test_an_ensemble_of_adapting_runs_starts_each_member_from_its_own_source(sources, tmp_path):
+    from lrprl.ensemble import train_ensemble
+
+    cfg = config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}")
+    out = train_ensemble(cfg, {s: tmp_path / f"seed{s}" for s in (0, 1)})
+    alone = train(
+        config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}", "seed=1"),
+        tmp_path / "alone",
+    )
+    for seed in (0, 1):
+        assert out[seed]["status"] == "done"
+        assert out[seed]["init_from"]["run_dir"] == str(sources / f"fetch_reach/mlp/standard/seed{seed}")
+        assert out[seed]["eval_curve"][0]["frame"] == 0
+    assert [e["return"] for e in out[1]["eval_curve"]] == pytest.approx(
+        [e["return"] for e in alone["eval_curve"]], rel=1e-5
+    )
