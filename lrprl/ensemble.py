@@ -50,6 +50,7 @@ from lrprl import run
 from lrprl.config import check_train
 from lrprl.envs import env_kwargs
 from lrprl.mcap_log import MCAPLogger
+from lrprl.nets.builders import _obs_keys as obs_keys_of
 from lrprl.sac import (
     TRAIN_METRICS,
     Agent,
@@ -367,13 +368,12 @@ def _train_together(members: list[Member], device) -> None:
         if not active:
             return
         stack = StackedSAC([m.agent for m in active], config["sac"], _obs_keys(config), device)
-        start = active[0].progress.frames
-        bar = tqdm(total=budget["total_frames"], initial=start, disable=not config["progress"], unit="frame")
-        clock = [time.perf_counter(), start]
+        first = active[0].progress.frames
+        bar = tqdm(total=budget["total_frames"], initial=first, disable=not config["progress"], unit="frame")
+        clock = [time.perf_counter(), first]
         while active:
             before = active[0].progress.frames
-            for k, m in enumerate(active):
-                stack.export(k, m.agent, actor_only=True)  # the member's policy collects
+            for m in active:  # each policy collects with the weights exported after the last updates
                 with m.stream():
                     batch = next(m.batches)
                 _store(m.agent, batch.reshape(-1), m.progress, m.logger, graph_only)
@@ -402,9 +402,7 @@ def _train_together(members: list[Member], device) -> None:
 
 
 def _obs_keys(config: dict) -> list:
-    from lrprl.nets.builders import _obs_keys as keys
-
-    return keys(config["net"]["kind"])
+    return obs_keys_of(config["net"]["kind"])
 
 
 def _updates(stack: StackedSAC, active: list[Member], n: int, device, final_k: int):
