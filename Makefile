@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test test-fast run adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: install test test-fast run study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -35,6 +35,17 @@ run: $(STAMP)
 	-$(TRAIN) -m +experiment=demo_evaluation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
 	@echo "Report: multirun/demo_report/report.md (figures beside it)"
+
+# The paper's FetchReach study at laptop scale (#12): about 2 hours on 2 cores. GN agents and
+# their explanation, the 80-run occlusion + blocking sweep in 3 packed ensembles, the report;
+# the committed result is docs/results/fetch_reach_laptop/.
+STUDY := multirun/study_fetch_reach
+study-fetch-reach: $(STAMP)
+	-$(TRAIN) -m +experiment=study_fetch_reach_explanation $(LAUNCH)
+	$(EXPLAIN) runs=[multirun/study_fetch_reach_explanation] episodes=20
+	-$(TRAIN) -m +experiment=study_fetch_reach_evaluation $(LAUNCH)
+	$(REPORT) sweeps=[multirun/study_fetch_reach_evaluation] relevance=multirun/study_fetch_reach_explanation/explain/relevance.json out=$(STUDY)_report
+	@echo "Report: $(STUDY)_report/report.md (figures beside it)"
 
 # The paper's experiments at full scale (days on a CPU: use LAUNCHER=slurm on a cluster).
 paper-walker2d: $(STAMP)

@@ -7,6 +7,7 @@ The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablati
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -79,6 +80,9 @@ class EnsembleConfig:
     # K: the job of seed s trains seeds s … s+K−1 together in one process (lrprl.ensemble), each
     # member its own run directory <setting>/seed<k>; 1 = one run per process
     size: int = 1
+    # settings trained together by one job, each x `size` seeds (their networks must have one
+    # shape: ${lrprl.setting_packs:...} groups them so); empty = the job's `setting` alone
+    settings: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -231,6 +235,49 @@ def origin(init_from) -> str:
     return "adapted" if init_from else "scratch"
 
 
+def setting_packs(env: str, net: str = "mlp") -> str:
+    """Every setting of ``env``'s robot (as :func:`all_settings`) in packs that one ensemble can
+    stack, for a sweeper over ``ensemble.settings``: ``[standard,block:…],[occlude:…],…``."""
+    from lrprl.envs.entities import entity_graph
+    from lrprl.setting import packs
+
+    return ",".join("[" + ",".join(map(str, pack)) + "]" for pack in packs(entity_graph(env), _plain(net)))
+
+
+def member_configs(config: dict) -> list[dict]:
+    """The runs a job trains, each as the config it has when trained alone: every setting of
+    ``ensemble.settings`` (else the job's own ``setting``) x seeds ``seed … seed + size − 1``."""
+    ensemble = config.get("ensemble") or {}
+    settings = list(ensemble.get("settings") or [])
+    seeds = range(config["seed"], config["seed"] + ensemble.get("size", 1))
+    if not settings:
+        return [copy.deepcopy(config) | {"seed": s} for s in seeds]
+    if config.get("setting") != settings[0]:
+        raise ValueError(
+            f"setting={config.get('setting')!r} must be ensemble.settings' first, {settings[0]!r} "
+            "(it names the job's directory); e.g. setting='${ensemble.settings.0}'"
+        )
+    return [copy.deepcopy(config) | {"setting": st, "seed": s} for st in settings for s in seeds]
+
+
+def check_one_shape(configs: list[dict]) -> None:
+    """A ``ValueError`` unless every config's networks have one shape (an ensemble stacks them)."""
+    from lrprl.envs.entities import entity_graph
+    from lrprl.setting import shape_key
+
+    shapes: dict[tuple, list[str]] = {}
+    for c in configs:
+        graph = entity_graph(c["env"]["name"], bool(c["env"].get("include_rootx")))
+        setting = of_config(c)
+        shapes.setdefault(shape_key(graph, setting, c["net"]["kind"]), []).append(str(setting))
+    if len(shapes) > 1:
+        groups = " | ".join(", ".join(dict.fromkeys(v)) for v in shapes.values())
+        raise ValueError(
+            f"ensemble.settings mixes network shapes ({groups}); pack only settings of one shape, "
+            "as ${lrprl.setting_packs:<env>,<net>} does"
+        )
+
+
 def seed_starts(n_seeds: int, size: int) -> str:
     """The sweeper's ``seed`` values for ``n_seeds`` seeds packed into ensembles of ``size``:
     ``range(0, n_seeds, size)`` (each job trains seeds s … s+size−1)."""
@@ -293,3 +340,4 @@ def register() -> None:
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
     OmegaConf.register_new_resolver("lrprl.origin", origin, replace=True)
     OmegaConf.register_new_resolver("lrprl.seed_starts", seed_starts, replace=True)
+    OmegaConf.register_new_resolver("lrprl.setting_packs", setting_packs, replace=True)

@@ -47,7 +47,7 @@ from torchrl.modules import TanhNormal
 from tqdm import tqdm
 
 from lrprl import run
-from lrprl.config import check_train
+from lrprl.config import check_one_shape, check_train
 from lrprl.envs import env_kwargs
 from lrprl.mcap_log import MCAPLogger
 from lrprl.nets.builders import _obs_keys as obs_keys_of
@@ -74,6 +74,12 @@ def member_seeds(config: dict) -> list[int]:
     """The seeds a job trains: ``seed … seed + ensemble.size − 1``."""
     size = (config.get("ensemble") or {}).get("size", 1)
     return list(range(config["seed"], config["seed"] + size))
+
+
+def _member_config(base: dict, key) -> dict:
+    """Member ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
+    setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
+    return copy.deepcopy(base) | {"setting": setting, "seed": seed}
 
 
 def _names(tensors: TensorDict, module: torch.nn.Module) -> list[str]:
@@ -113,6 +119,14 @@ class StackedSAC:
             """Parameters stacked ``[K, …]`` (``dims`` 0); buffers (``None``: the GN's aggregation
             matrices, the same constants in every member) kept once and shared by vmap."""
             columns = list(zip(*map(get, agents)))
+            for ts, dim in zip(columns, dims):
+                if any(t.shape != ts[0].shape for t in ts) or (
+                    dim is None and not all(torch.equal(t, ts[0]) for t in ts)
+                ):
+                    raise ValueError(
+                        "ensemble members' networks differ in shape (settings with different "
+                        "observations or graphs); pack only settings of one shape: ${lrprl.setting_packs:...}"
+                    )
             return [
                 torch.stack([t.detach() for t in ts]).requires_grad_(grad) if dim == 0 else ts[0].detach()
                 for ts, dim in zip(columns, dims)
@@ -301,8 +315,10 @@ class Member:
         _write_result(self.run_dir, self.result)
 
 
-def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: []) -> dict[int, dict]:
-    """Train the seeds of ``run_dirs`` (``{seed: run directory}``) together; ``{seed: result}``.
+def train_ensemble(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
+    """Train the members of ``run_dirs`` together: ``{seed: run directory}``, or
+    ``{(setting, seed): run directory}`` for several settings of one network shape (a pack,
+    ``ensemble.settings``); returns ``{key: result}``.
 
     Every member behaves as :func:`lrprl.sac.train` with its seed: a ``done`` run with the same
     config is returned untouched, a killed one resumes from its checkpoint, a run directory
@@ -317,8 +333,12 @@ def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: [])
         torch.set_num_threads(base["torch_threads"])
     results, todo = {}, []
     with ExitStack() as held:
-        for seed, run_dir in run_dirs.items():
-            config = copy.deepcopy(base) | {"seed": seed}
+        configs = {key: _member_config(base, key) for key in run_dirs}
+        for config in configs.values():
+            env_kwargs(config)  # every member's names, before anything is written
+        check_one_shape(list(configs.values()))
+        for key, run_dir in run_dirs.items():
+            config = configs[key]
             source = run.source_run(config) if config.get("init_from") else None
             run_dir = Path(run_dir)
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -326,15 +346,15 @@ def train_ensemble(cfg, run_dirs: dict[int, Path], on_eval_of=lambda config: [])
             chash = run.config_hash(config)
             previous = run.check(run_dir, chash)
             if previous and previous.get("status") == "done":
-                results[seed] = previous
+                results[key] = previous
             else:
-                todo.append((config, chash, run_dir, source))
-        members = [_member(*job, device, on_eval_of) for job in todo]
+                todo.append((key, config, chash, run_dir, source))
+        members = [_member(*job[1:], device, on_eval_of) for job in todo]
         by_frames = sorted(members, key=lambda m: m.progress.frames)
         for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
             _train_together(list(group), device)
-        results.update({m.config["seed"]: m.result for m in members})
-    return {seed: results[seed] for seed in run_dirs}
+        results.update({job[0]: m.result for job, m in zip(todo, members)})
+    return {key: results[key] for key in run_dirs}
 
 
 def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:

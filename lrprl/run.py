@@ -147,19 +147,28 @@ def check(run_dir, chash: str) -> dict | None:
     return previous
 
 
+def launched_config(run_dir) -> dict:
+    """The config Hydra launched in ``run_dir`` (``.hydra/config.yaml``), interpolations resolved
+    (Hydra stores it unresolved, e.g. ``setting: ${ensemble.settings.0}``) where they can be."""
+    from omegaconf import OmegaConf
+
+    config = OmegaConf.load(Path(run_dir) / ".hydra" / "config.yaml")
+    try:
+        return OmegaConf.to_container(config, resolve=True) or {}
+    except Exception:  # an interpolation that needs lrprl's resolvers, not registered here
+        return OmegaConf.to_container(config) or {}
+
+
 def mismatch(run_dir, result: dict) -> str | None:
     """Why ``result`` does not belong in ``run_dir`` (None if it does): its config hash must be
     its config's, and it must be the config Hydra launched there (``.hydra/config.yaml``)."""
     config = result.get("config") or {}
     if result.get("config_hash") not in (None, config_hash(config)):
         return "result.json's config hash does not match its config"
-    launched = Path(run_dir) / ".hydra" / "config.yaml"
-    if launched.is_file():
-        import yaml
-
+    if (Path(run_dir) / ".hydra" / "config.yaml").is_file():
         try:
-            hydra_config = yaml.safe_load(launched.read_text()) or {}
-        except yaml.YAMLError as e:
+            hydra_config = launched_config(run_dir)
+        except Exception as e:  # a damaged file: yaml's or OmegaConf's error
             return f"unreadable .hydra/config.yaml ({e})"
         keys = ("seed", "setting", "ablation", "env", "net", "budget", "sac")
         differ = [k for k in keys if k in hydra_config and hydra_config[k] != config.get(k)]

@@ -174,3 +174,25 @@ def all_settings(graph, mode: str = "lock") -> list[Setting]:
     for kind in KINDS.values():
         out += [Setting(kind.name, (n,), mode) for n in getattr(graph, kind.graph_names)]
     return out
+
+
+def packs(graph, net: str, mode: str = "lock") -> list[list[Setting]]:
+    """:func:`all_settings` grouped so that every group's networks have one shape, the condition
+    for training them as one ensemble (:mod:`lrprl.ensemble` stacks their parameters).
+
+    MLP: settings whose flat observation keeps the same number of dims (standard with every
+    blocking; the occlusions by how many dims they remove). GN: standard with every blocking (one
+    graph); each occlusion alone (its graph loses an edge, or the goal, and the aggregation with it).
+    """
+    groups: dict[tuple, list[Setting]] = {}
+    for setting in all_settings(graph, mode):
+        groups.setdefault(shape_key(graph, setting, net), []).append(setting)
+    return list(groups.values())
+
+
+def shape_key(graph, setting: Setting, net: str) -> tuple:
+    """Equal for two settings exactly when their networks have one shape (:func:`packs`)."""
+    occluded = setting.kind == "occlude"
+    if net == "mlp":
+        return ("obs_dim", (graph.without(setting.names) if occluded else graph).obs_dim)
+    return ("graph", tuple(sorted(setting.names)) if occluded else ())

@@ -32,7 +32,7 @@ class ValidateSweep(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.config import check_train
+        from lrprl.config import check_one_shape, check_train, member_configs
         from lrprl.envs import env_kwargs
         from lrprl.run import plain_config
 
@@ -47,7 +47,10 @@ class ValidateSweep(Callback):
             try:
                 job_config = plain_config(compose(config_name="train", overrides=list(job)))
                 check_train(job_config)
-                env_kwargs(job_config)
+                members = member_configs(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
+                for member in members:
+                    env_kwargs(member)  # every setting a job trains (ensemble.settings)
+                check_one_shape(members)
             except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:

@@ -10,7 +10,10 @@ import torch
 from helpers import TINY, config
 
 from lrprl import run
-from lrprl.config import seed_starts
+from lrprl.config import member_configs, seed_starts, setting_packs
+from lrprl.envs import make_env
+from lrprl.envs.entities import entity_graph
+from lrprl.setting import Setting, all_settings
 from lrprl.ensemble import StackedSAC, _obs_keys, member_seeds, train_ensemble
 from lrprl.mcap_log import read_log
 from lrprl.sac import build, train, update
@@ -195,3 +198,54 @@ def test_an_ensemble_size_that_does_not_divide_the_seeds_stops_the_sweep_before_
     assert proc.returncode == 1
     assert "ensemble.size=3 does not divide the sweep's 10 seeds; valid: 1, 2, 5, 10" in proc.stderr
     assert not (tmp_path / "sweep" / "fetch_reach").exists()
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("env", ["fetch_reach", "walker2d"])
+def test_setting_packs_hold_every_setting_once_and_one_network_shape_each(env):
+    """MLP packs: each setting once; within a pack one observation shape, across packs distinct
+    (checked on the real envs); GN: standard with the blockings, every occlusion alone."""
+    packs = [p.split(",") for p in setting_packs(env, "mlp")[1:-1].split("],[")]
+    assert sorted(s for p in packs for s in p) == sorted(str(s) for s in all_settings(entity_graph(env)))
+    shapes = []
+    for pack in packs:
+        dims = set()
+        for text in pack:
+            setting = Setting.parse(text)
+            kwargs = setting.env_kwargs() if setting.kind == "occlude" else {}
+            dims.add(make_env(env, **kwargs).observation_spec["observation"].shape[-1])
+        assert len(dims) == 1, pack
+        shapes.append(dims.pop())
+    assert len(set(shapes)) == len(packs)
+    if env == "fetch_reach":
+        assert [len(p) for p in packs] == [8, 7, 1] and packs[0][0] == "standard"
+    gn = setting_packs(env, "gn")
+    assert gn.count("[") == 1 + sum(s.kind == "occlude" for s in all_settings(entity_graph(env)))
+
+
+@pytest.mark.fast
+def test_a_job_of_a_pack_trains_every_setting_for_every_seed():
+    job = {"seed": 5, "setting": "standard", "ensemble": {"size": 2, "settings": ["standard", "block:foot"]}}
+    runs = [(c["setting"], c["seed"]) for c in member_configs(job)]
+    assert runs == [("standard", 5), ("standard", 6), ("block:foot", 5), ("block:foot", 6)]
+    with pytest.raises(ValueError, match="must be ensemble.settings' first"):
+        member_configs(job | {"setting": "block:foot"})
+
+
+def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path):
+    cfg = config("net=mlp", *SHORT)
+    dirs = {("standard", 1): tmp_path / "standard/seed1", ("block:foot", 1): tmp_path / "block/seed1"}
+    packed = train_ensemble(cfg, dirs)
+    alone = train(config("net=mlp", *SHORT, "seed=1", "setting=block:foot"), tmp_path / "alone")
+    mine = packed[("block:foot", 1)]
+    assert mine["status"] == "done" and mine["config_hash"] == alone["config_hash"]
+    assert [r for _, r in curve(mine)] == pytest.approx([r for _, r in curve(alone)], rel=1e-5)
+    assert curve(packed[("standard", 1)]) != curve(mine)  # a blocked foot is another run
+
+
+@pytest.mark.fast
+def test_settings_of_different_shapes_are_refused_before_anything_is_written(tmp_path):
+    dirs = {("standard", 0): tmp_path / "a", ("occlude:torso", 0): tmp_path / "b"}
+    with pytest.raises(ValueError, match=r"mixes network shapes \(standard \| occlude:torso\)"):
+        train_ensemble(config("net=mlp", *SHORT), dirs)
+    assert not any(tmp_path.iterdir())

@@ -5,9 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import yaml
-
-from lrprl.run import RESULT, find_runs, mismatch, read_result, started_runs
+from lrprl.run import RESULT, find_runs, launched_config, mismatch, read_result, started_runs
 from lrprl.setting import STANDARD, of_config
 
 COLUMNS = [
@@ -62,7 +60,7 @@ def collect(sweeps) -> list[dict]:
                 rows.append({"run_dir": str(run_dir), "status": "unreadable", "error": error})
         for run_dir in started_runs(sweep):
             try:
-                config = yaml.safe_load((run_dir / ".hydra" / "config.yaml").read_text())
+                config = launched_config(run_dir)
                 if "budget" not in config:  # an lrprl-explain/-report output, not a training job
                     continue
                 missing = {"error": f"no {RESULT} (killed or failed early)"}

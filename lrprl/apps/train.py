@@ -9,7 +9,8 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 
 from lrprl.apps import one_line_errors
-from lrprl.config import register
+from lrprl.config import member_configs, register
+from lrprl.setting import of_config
 
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 register()
@@ -32,7 +33,7 @@ def main(cfg) -> float:
     import torch
 
     from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
-    from lrprl.ensemble import member_seeds, train_ensemble
+    from lrprl.ensemble import train_ensemble
     from lrprl.explain import during_training
     from lrprl.run import RunDirConflict, RunLocked, plain_config
     from lrprl.sac import train
@@ -43,17 +44,25 @@ def main(cfg) -> float:
         torch.set_num_threads(threads_per_job(hydra_cfg))
     run_dir = Path(hydra_cfg.runtime.output_dir)
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
-    seeds = member_seeds(plain_config(cfg))
     with one_line_errors("lrprl-train", errors, reraise=multirun):
-        if len(seeds) == 1:
-            results = {seeds[0]: train(cfg, run_dir, on_eval=during_training(plain_config(cfg)))}
+        members = member_configs(plain_config(cfg))
+        if len(members) == 1:
+            dirs = {members[0]["seed"]: run_dir}
+            results = {members[0]["seed"]: train(cfg, run_dir, on_eval=during_training(members[0]))}
         else:  # an ensemble: member k in <setting>/seed<k>, the job's own directory is the first's
-            dirs = {s: run_dir.parent / f"seed{s}" for s in seeds}
+            packed = bool(cfg.ensemble.settings)
+            dirs = {
+                (c["setting"], c["seed"]) if packed else c["seed"]: (
+                    run_dir.parent.parent / of_config(c).tag if packed else run_dir.parent
+                )
+                / f"seed{c['seed']}"
+                for c in members
+            }
             results = train_ensemble(cfg, dirs, on_eval_of=during_training)
-    for seed, result in results.items():
+    for key, result in results.items():
         print(
             f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
-            f" -> {run_dir.parent / f'seed{seed}'}"
+            f" -> {dirs[key]}"
         )
     return sum(r["final_performance"] for r in results.values()) / len(results)
 
