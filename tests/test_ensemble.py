@@ -11,12 +11,12 @@ from helpers import TINY, config
 
 from lrprl import run
 from lrprl.config import member_configs, seed_starts, setting_packs
+from lrprl.ensemble import StackedSAC, _obs_keys, member_seeds, train_ensemble
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
-from lrprl.setting import Setting, all_settings
-from lrprl.ensemble import StackedSAC, _obs_keys, member_seeds, train_ensemble
 from lrprl.mcap_log import read_log
 from lrprl.sac import build, train, update
+from lrprl.setting import Setting, all_settings
 
 SHORT = ["env=walker2d", "budget.total_frames=500", "budget.eval_every=250", "budget.checkpoint_every=250"]
 BIN = os.path.dirname(sys.executable)
