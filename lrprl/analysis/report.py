@@ -243,7 +243,32 @@ def _explanation_section(relevance: dict, relevance_path, out: Path) -> list[str
         "",
         "![heatmap](heatmap.png)",
         "",
+        *_relevance_tables(relevance),
     ]
+
+
+def _relevance_tables(relevance: dict) -> list[str]:
+    """The heatmap's numbers (action × entity, each row scaled to its maximum |relevance|), the
+    row's largest entity, and the entity and joint importances the faithfulness scores rank."""
+    entities, actions = relevance["entities"], relevance["actions"]
+    md = [
+        "| action \\ entity | " + " | ".join(entities) + " | highest |",
+        "|---" * (len(entities) + 2) + "|",
+    ]
+    for action, row in zip(actions, relevance["heatmap"]):
+        md.append(
+            f"| {action} | " + " | ".join(f"{x:.2f}" for x in row) + f" | {entities[int(np.argmax(row))]} |"
+        )
+    md += [
+        "",
+        "Entity importance: "
+        + ", ".join(f"{e} {x:.2f}" for e, x in zip(entities, relevance["entity_importance"])),
+        "",
+        "Joint importance: "
+        + ", ".join(f"{j} {x:.2f}" for j, x in zip(actions, relevance["joint_importance"])),
+        "",
+    ]
+    return md
 
 
 def _group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[str]:
