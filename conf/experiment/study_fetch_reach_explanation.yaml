@@ -16,9 +16,9 @@ net:
   gn_hidden: [32, 16]
   mlp_hidden: [64, 64]   # the Q head after the GN's 64-d global
 budget:
-  total_frames: 60000
+  total_frames: 30000   # what fits 2 hours beside the evaluation phase (docs/results/fetch_reach_laptop/)
   init_random_frames: 2000
-  eval_every: 3000
+  eval_every: 2000
   eval_episodes: 10
   checkpoint_every: 10000
   final_k: 3
