@@ -1,7 +1,8 @@
 """Seed ensembles: K independent SAC runs trained in one process, their updates batched.
 
 Each member is a whole run, built and kept exactly as :func:`lrprl.sac.train` builds a lone one:
-its own config (only the seed differs), env and eval env, collector, replay buffer, run
+its own config (only the seed differs, or the seed and the setting in a pack of settings of one
+network shape, ``ensemble.settings``), env and eval env, collector, replay buffer, run
 directory (lock, ``result.json``, ``run.mcap``, ``checkpoints/``) and its own **RNG stream**
 (the global torch generator's state, swapped in whenever the member draws: collecting, sampling
 its batch, drawing its noise). Members share no data and no gradients; what they share is the
@@ -70,12 +71,6 @@ from lrprl.sac import (
 )
 
 
-def member_seeds(config: dict) -> list[int]:
-    """The seeds a job trains: ``seed … seed + ensemble.size − 1``."""
-    size = (config.get("ensemble") or {}).get("size", 1)
-    return list(range(config["seed"], config["seed"] + size))
-
-
 def _member_config(base: dict, key) -> dict:
     """Member ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
     setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
@@ -119,14 +114,6 @@ class StackedSAC:
             """Parameters stacked ``[K, …]`` (``dims`` 0); buffers (``None``: the GN's aggregation
             matrices, the same constants in every member) kept once and shared by vmap."""
             columns = list(zip(*map(get, agents)))
-            for ts, dim in zip(columns, dims):
-                if any(t.shape != ts[0].shape for t in ts) or (
-                    dim is None and not all(torch.equal(t, ts[0]) for t in ts)
-                ):
-                    raise ValueError(
-                        "ensemble members' networks differ in shape (settings with different "
-                        "observations or graphs); pack only settings of one shape: ${lrprl.setting_packs:...}"
-                    )
             return [
                 torch.stack([t.detach() for t in ts]).requires_grad_(grad) if dim == 0 else ts[0].detach()
                 for ts, dim in zip(columns, dims)

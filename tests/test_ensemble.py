@@ -11,7 +11,7 @@ from helpers import TINY, config
 
 from lrprl import run
 from lrprl.config import member_configs, seed_starts, setting_packs
-from lrprl.ensemble import StackedSAC, _obs_keys, member_seeds, train_ensemble
+from lrprl.ensemble import StackedSAC, _obs_keys, train_ensemble
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
 from lrprl.mcap_log import read_log
@@ -166,8 +166,8 @@ def test_seeds_pack_into_ensembles_that_divide_them():
     assert seed_starts(30, 10) == "range(0,30,10)" and seed_starts(30, 1) == "range(0,30,1)"
     with pytest.raises(ValueError, match="valid: 1, 2, 3, 5, 6, 10, 15, 30"):
         seed_starts(30, 7)
-    assert member_seeds({"seed": 4, "ensemble": {"size": 3}}) == [4, 5, 6]
-    assert member_seeds({"seed": 4}) == [4]
+    assert [c["seed"] for c in member_configs({"seed": 4, "ensemble": {"size": 3}})] == [4, 5, 6]
+    assert [c["seed"] for c in member_configs({"seed": 4})] == [4]
 
 
 def test_a_sweep_packs_seeds_into_one_job_per_setting(tmp_path):
