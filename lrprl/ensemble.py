@@ -44,6 +44,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from torch.func import functional_call
+from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.modules import TanhNormal
 from tqdm import tqdm
 
@@ -51,6 +52,7 @@ from lrprl import run
 from lrprl.config import check_one_shape, check_train
 from lrprl.envs import env_kwargs
 from lrprl.mcap_log import MCAPLogger
+from lrprl.nets.builders import GaussianHead, MLPPolicy, MLPQValue
 from lrprl.nets.builders import _obs_keys as obs_keys_of
 from lrprl.sac import (
     TRAIN_METRICS,
@@ -89,6 +91,30 @@ def _names(tensors: TensorDict, module: torch.nn.Module) -> list[str]:
     return out
 
 
+def _linear_layers(module: torch.nn.Module, names: list[str]) -> list[tuple[int, int]]:
+    """For an MLP policy or Q net: each ``Linear``'s (weight, bias) positions in ``names``, in
+    order (a ReLU between consecutive layers); ``[]`` for other nets (the GN: vmap path)."""
+    if not isinstance(module, (MLPPolicy, MLPQValue)):
+        return []
+    layers = [i for i, m in enumerate(module.mlp) if isinstance(m, torch.nn.Linear)]
+    relus = [i for i, m in enumerate(module.mlp) if isinstance(m, torch.nn.ReLU)]
+    if len(module.mlp) != 2 * len(layers) - 1 or relus != [i + 1 for i in layers[:-1]]:
+        return []
+    return [(names.index(f"mlp.{i}.weight"), names.index(f"mlp.{i}.bias")) for i in layers]
+
+
+def _bmm_mlp(params: list, layers: list[tuple[int, int]], x: torch.Tensor) -> torch.Tensor:
+    """``G`` MLPs at once, ``x`` ``[G, B, in]``: ``h ← ReLU(h Wᵀ + b)`` per layer (none after the
+    last), one ``baddbmm`` per layer over the stacked ``W`` ``[G, out, in]``. The same arithmetic as
+    ``vmap(functional_call)`` of the module, without its per-call dispatch (it is the hot path of
+    an MLP ensemble's update)."""
+    for n, (w, b) in enumerate(layers):
+        x = torch.baddbmm(params[b].unsqueeze(1), x, params[w].transpose(1, 2))
+        if n < len(layers) - 1:
+            x = torch.relu(x)
+    return x
+
+
 class StackedSAC:
     """K members' SAC parameters stacked along dim 0, updated together (module docstring).
 
@@ -102,6 +128,9 @@ class StackedSAC:
         self.policy = template.actor_network.module[0].module  # the nn.Module inside the actor
         self.qnet = template.qvalue_network.module
         self.obs_keys, self.device, self.precision = obs_keys, device, sac["precision"]
+        nested = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+        self.batch_keys = [*nested, *[("next", *k) for k in nested], "action", ("next", "reward"),
+                           ("next", "terminated")]  # fmt: skip
         self.gamma, self.weight = sac["gamma"], 1 - (1 - sac["tau"])  # SoftUpdate's lerp weight
         self.target_entropy = float(template.target_entropy)
         spec = agents[0].env.action_spec.space
@@ -109,6 +138,9 @@ class StackedSAC:
         actor = template.actor_network_params.flatten_keys(".")
         qvalue = template.qvalue_network_params.flatten_keys(".")
         self.actor_names, self.q_names = _names(actor, self.policy), _names(qvalue, self.qnet)
+        # MLP nets: their layers as (weight, bias) positions, for the batched-matmul fast path
+        self.actor_layers = _linear_layers(self.policy, self.actor_names)
+        self.q_layers = _linear_layers(self.qnet, self.q_names)
 
         def stacked(get, dims, grad=True):
             """Parameters stacked ``[K, …]`` (``dims`` 0); buffers (``None``: the GN's aggregation
@@ -190,6 +222,11 @@ class StackedSAC:
 
     # -- the networks over the member axis ------------------------------------------------------
     def _pi(self, params, obs):
+        if self.actor_layers:
+            with autocast(self.device, self.precision):
+                loc, log_std = _bmm_mlp(params, self.actor_layers, obs[0]).float().chunk(2, -1)
+            return GaussianHead()(loc, log_std)
+
         def one(p, *x):
             return functional_call(self.policy, dict(zip(self.actor_names, p)), x)
 
@@ -199,6 +236,13 @@ class StackedSAC:
 
     def _q(self, params, obs, action):
         """``Q_i(s, a)`` for both twins: ``[K, 2, B]``."""
+        if self.q_layers:  # the twins of every member as one group axis of 2K networks
+            x = torch.cat([obs[0], action], -1)
+            k, b, width = x.shape
+            twins = [p.flatten(0, 1) for p in params]  # [K, 2, …] → [2K, …]
+            x = x[:, None].expand(k, 2, b, width).reshape(2 * k, b, width)
+            with autocast(self.device, self.precision):
+                return _bmm_mlp(twins, self.q_layers, x).float().view(k, 2, b)
 
         def one(p, *x):
             return functional_call(self.qnet, dict(zip(self.q_names, p)), x)
@@ -412,13 +456,25 @@ def _obs_keys(config: dict) -> list:
     return obs_keys_of(config["net"]["kind"])
 
 
+def _sample(buffer, keys: list) -> TensorDict:
+    """``buffer.sample()`` of the loss's keys only: the same index draw as TorchRL's
+    ``RandomSampler`` (``randint(0, len, (B,))`` from the global generator, i.e. the member's
+    stream), then one gather per key needed, not per stored key (a third of the update's time
+    at K = 32 went to gathering keys the loss never reads)."""
+    storage = buffer.storage
+    if storage._rng is not None or not isinstance(buffer.sampler, RandomSampler):
+        return buffer.sample()  # (not how lrprl builds its buffers; kept exact anyway)
+    index = torch.randint(0, len(storage), (buffer.batch_size,), device=getattr(storage, "device", None))
+    return storage._storage.select(*keys)[index]
+
+
 def _updates(stack: StackedSAC, active: list[Member], n: int, device, final_k: int):
     """``n`` batched SAC steps; a member whose loss is not finite leaves (``diverged``)."""
     for _ in range(n):
         batches, eps_next, eps = [], [], []
         for m in active:
             with m.stream():  # the order SACLoss draws in: batch, ε' (for a'), ε (for ã)
-                batch = m.agent.buffer.sample()
+                batch = _sample(m.agent.buffer, stack.batch_keys)
                 shape = batch.get("action").shape
                 batches.append(batch.to(device))
                 eps_next.append(torch.empty(shape).normal_())
