@@ -1,14 +1,16 @@
 """Seed ensembles against lone runs, on Walker2d, batch 256, measured in the same run.
 
     python bench/ensemble_throughput.py [--sizes 1 4 16] [--nets mlp gn mlp64] [--updates 20] [--device cpu]
-    python bench/ensemble_throughput.py --loop [--sizes 8] [--frames 1500] [--nets mlp mlp64]
+    python bench/ensemble_throughput.py --loop [--sizes 1 8 32] [--frames 1200] [--nets mlp mlp64 gn]
 
 Default: per-agent SAC updates/s of K lone agents (TorchRL ``SACLoss``, one after the other, as
 K processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap), fp32
 and bf16 autocast. ``--loop``: agent-frames/s of whole training runs (collect, store, UTD-1
 updates, evaluations off) of K seeds as today's joblib launcher runs them (2 single-agent
 processes, 1 thread each), against 2 processes of K/2-member ensembles (what a sweep on the
-local launcher does with ``ensemble.size=K/2``) and one K-member ensemble (all threads).
+local launcher does with ``ensemble.size=K/2``) and one K-member ensemble (all threads). K = 1 is
+one process either way: ``lrprl.sac.train`` (TorchRL SACLoss) against the ensemble of one that
+``lrprl-train`` runs, one thread each (and the ensemble of one with both threads).
 
 Each timing includes what a training step does around the arithmetic: every member samples its
 batch from its own replay buffer in its own RNG stream. Blocks are interleaved and the median is
@@ -69,8 +71,8 @@ def loop(net: str, k: int, frames: int, device: str) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as root:
         for name, together in (("lone x2", False), ("ensemble x2", True)):
             start = time.perf_counter()
-            with multiprocessing.get_context("spawn").Pool(2) as pool:
-                jobs = [(cfg, list(range(k))[i::2], f"{root}/{name}", together) for i in range(2)]
+            jobs = [(cfg, list(range(k))[i::2], f"{root}/{name}", together) for i in range(min(k, 2))]
+            with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
                 pool.map(_runs, jobs)
             rates[name] = k * frames / (time.perf_counter() - start)
         start = time.perf_counter()

@@ -7,7 +7,7 @@ automatic temperature; they are interleaved in blocks and the median block is re
 update is what a hand-written SAC (CleanRL style) does, so ``torchrl/plain`` is the framework
 overhead. With ``--sb3`` (and stable-baselines3 importable, e.g. from ``make bench-sb3``) it also
 times env-steps/s with updates of lrprl's MLP-SAC training loop against SB3's SAC on the same
-budget.
+budget, both the TorchRL-SACLoss trainer and the ensemble-of-one path ``lrprl-train`` takes.
 """
 
 from __future__ import annotations
@@ -17,11 +17,13 @@ import copy
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 
 from lrprl.config import NetKind, TrainConfig
+from lrprl.ensemble import train_ensemble
 from lrprl.envs.transforms import EDGES, GLOBALS, NODES
 from lrprl.run import plain_config
 from lrprl.sac import build, train, update
@@ -112,20 +114,24 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float]:
     return statistics.median(a), statistics.median(b)
 
 
-def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float | None]:
-    with tempfile.TemporaryDirectory() as d:
-        cfg = config_for(
-            "mlp", total_frames=frames, init_random_frames=random_frames, eval_every=0, checkpoint_every=0
-        )
-        cfg.sac.buffer_size = frames
-        start = time.perf_counter()
-        train(cfg, d)
-        ours = frames / (time.perf_counter() - start)
+def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float, float | None]:
+    """Env-steps/s with updates of one MLP-SAC run: ``lrprl.sac.train`` (TorchRL SACLoss), the
+    ensemble-of-one path ``lrprl-train`` takes, and SB3 (``None`` where it is not installed)."""
+    cfg = config_for(
+        "mlp", total_frames=frames, init_random_frames=random_frames, eval_every=0, checkpoint_every=0
+    )
+    cfg.sac.buffer_size = frames
+    rates = []
+    for trainer in (lambda d: train(cfg, d), lambda d: train_ensemble(cfg, {0: Path(d)})):
+        with tempfile.TemporaryDirectory() as d:
+            start = time.perf_counter()
+            trainer(d)
+            rates.append(frames / (time.perf_counter() - start))
     try:
         import gymnasium as gym
         from stable_baselines3 import SAC
     except ImportError:
-        return ours, None
+        return *rates, None
     model = SAC(
         "MlpPolicy",
         gym.make("Walker2d-v5"),
@@ -138,7 +144,7 @@ def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float | Non
     )
     start = time.perf_counter()
     model.learn(total_timesteps=frames)
-    return ours, frames / (time.perf_counter() - start)
+    return *rates, frames / (time.perf_counter() - start)
 
 
 def main():
@@ -154,16 +160,13 @@ def main():
         rl, pt = bench_update(net, args.updates, args.repeats)
         print(f"{net:<5}{rl:>15.1f}{pt:>14.1f}{rl / pt:>15.2f}{pt / rl - 1:>10.0%}")
     if args.sb3:
-        ours, sb3 = bench_env_steps(args.frames, args.frames // 3)
-        line = f"MLP-SAC env-steps/s with updates ({args.frames} frames, {args.frames // 3} random): lrprl {ours:.1f}"
-        print(
-            line
-            + (
-                f", SB3 {sb3:.1f}, lrprl/SB3 {ours / sb3:.2f}"
-                if sb3
-                else ", SB3 not installed (make bench-sb3)"
-            )
-        )
+        lone, one, sb3 = bench_env_steps(args.frames, args.frames // 3)
+        print(f"MLP-SAC env-steps/s with updates ({args.frames} frames, {args.frames // 3} random):")
+        print(f"  lrprl.sac.train (TorchRL SACLoss) {lone:.1f}, lrprl-train (ensemble of one) {one:.1f}")
+        if sb3:
+            print(f"  SB3 {sb3:.1f}; SACLoss/SB3 {lone / sb3:.2f}, ensemble-of-one/SB3 {one / sb3:.2f}")
+        else:
+            print("  SB3 not installed (make bench-sb3)")
 
 
 if __name__ == "__main__":

@@ -380,18 +380,32 @@ def train_ensemble(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
                 results[key] = previous
             else:
                 todo.append((key, config, chash, run_dir, source))
-        members = [_member(*job[1:], device, on_eval_of) for job in todo]
-        by_frames = sorted(members, key=lambda m: m.progress.frames)
+        members, errors = [], []
+        for key, *job in todo:  # a member that cannot start (e.g. no readable checkpoint) fails alone
+            try:
+                members.append((key, _member(*job, device, on_eval_of)))
+            except Exception as e:
+                errors.append(e)
+                results[key] = run.read_result(job[2])
+        by_frames = sorted((m for _, m in members), key=lambda m: m.progress.frames)
         for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
             _train_together(list(group), device)
-        results.update({job[0]: m.result for job, m in zip(todo, members)})
+        results.update({key: m.result for key, m in members})
+    if errors:  # the job fails as a lone run would, after its other members have trained
+        raise errors[0]
     return {key: results[key] for key in run_dirs}
 
 
 def _member(config, chash, run_dir, source, device, on_eval_of) -> Member:
-    """Build a member as a lone run builds itself (same seed → same networks, same env)."""
+    """Build a member as a lone run builds itself (same seed → same networks, same env); one that
+    cannot start is recorded ``failed`` in its ``result.json``, with the reason."""
     result = new_result(config, chash, source)
-    agent, progress, state, writer = start(config, chash, run_dir, device, source, result)
+    try:
+        agent, progress, state, writer = start(config, chash, run_dir, device, source, result)
+    except Exception as e:
+        result.update(status="failed", error=f"{type(e).__name__}: {e}", **Progress().summary(1))
+        _write_result(run_dir, result)
+        raise
     member = Member(config, chash, run_dir, result, agent, progress, state, writer, on_eval_of(config))
     member.logger = MCAPLogger(writer)
     if device.type == "cuda":

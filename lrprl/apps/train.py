@@ -36,7 +36,6 @@ def main(cfg) -> float:
     from lrprl.ensemble import train_ensemble
     from lrprl.explain import during_training
     from lrprl.run import RunDirConflict, RunLocked, plain_config
-    from lrprl.sac import train
 
     hydra_cfg = HydraConfig.get()
     multirun = hydra_cfg.mode.name == "MULTIRUN"
@@ -46,9 +45,8 @@ def main(cfg) -> float:
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
     with one_line_errors("lrprl-train", errors, reraise=multirun):
         members = member_configs(plain_config(cfg))
-        if len(members) == 1:
+        if len(members) == 1:  # a lone run is an ensemble of one (the stacked update is faster)
             dirs = {members[0]["seed"]: run_dir}
-            results = {members[0]["seed"]: train(cfg, run_dir, on_eval=during_training(members[0]))}
         else:  # an ensemble: member k in <setting>/seed<k>, the job's own directory is the first's
             packed = bool(cfg.ensemble.settings)
             dirs = {
@@ -58,7 +56,7 @@ def main(cfg) -> float:
                 / f"seed{c['seed']}"
                 for c in members
             }
-            results = train_ensemble(cfg, dirs, on_eval_of=during_training)
+        results = train_ensemble(cfg, dirs, on_eval_of=during_training)
     for key, result in results.items():
         print(
             f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
