@@ -43,14 +43,17 @@ from pathlib import Path
 
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
 from torch.func import functional_call
+from torchrl.collectors import Collector
 from torchrl.data.replay_buffers.samplers import RandomSampler
-from torchrl.modules import TanhNormal
+from torchrl.modules.distributions.continuous import SafeTanhTransform
 from tqdm import tqdm
 
 from lrprl import run
 from lrprl.config import check_one_shape, check_train
-from lrprl.envs import env_kwargs
+from lrprl.envs import env_kwargs, snapshot
+from lrprl.envs.factory import batch_envs
 from lrprl.mcap_log import MCAPLogger
 from lrprl.nets.builders import GaussianHead, MLPPolicy, MLPQValue
 from lrprl.nets.builders import _obs_keys as obs_keys_of
@@ -134,7 +137,9 @@ class StackedSAC:
         self.gamma, self.weight = sac["gamma"], 1 - (1 - sac["tau"])  # SoftUpdate's lerp weight
         self.target_entropy = float(template.target_entropy)
         spec = agents[0].env.action_spec.space
-        self.low, self.high = spec.low.to(device), spec.high.to(device)
+        if not (torch.all(spec.low == -1) and torch.all(spec.high == 1)):
+            raise ValueError("ensembles need actions in [-1, 1] (TanhNormal without rescaling)")
+        self.tanh = SafeTanhTransform()  # TanhNormal's own transform
         actor = template.actor_network_params.flatten_keys(".")
         qvalue = template.qvalue_network_params.flatten_keys(".")
         self.actor_names, self.q_names = _names(actor, self.policy), _names(qvalue, self.qnet)
@@ -167,7 +172,9 @@ class StackedSAC:
         )
         (self.log_alpha,) = stacked(lambda a: [a.loss.log_alpha], [0])
         self.optimizer = torch.optim.Adam(
-            [{"params": self.actor}, {"params": self.q}, {"params": [self.log_alpha]}], lr=sac["lr"]
+            [{"params": self.actor}, {"params": self.q}, {"params": [self.log_alpha]}],
+            lr=sac["lr"],
+            foreach=True,
         )
         self._load_optimizer([a.optimizer.state_dict() for a in agents])
 
@@ -253,15 +260,13 @@ class StackedSAC:
             return members(params, *obs, action).float().squeeze(-1)
 
     def _sample(self, loc, scale, eps):
-        """TanhNormal's ``rsample_and_log_prob`` with the given ε (the actor's distribution)."""
-        dist = TanhNormal(loc, scale, low=self.low, high=self.high)
+        """TanhNormal's ``rsample`` and ``log_prob`` with the given ε (the actor's distribution on
+        the box [−1, 1]): ``u = μ + σ ε``, ``a = tanh(u)``, ``log π = Σ log N(u; μ, σ) − Σ log|∂a/∂u|``
+        — TorchRL's own transform and torch's Normal, without building the distribution objects."""
         preimage = loc + eps * scale
-        transform = dist.transforms[0]
-        action = transform(preimage)
-        log_prob = dist.base_dist.log_prob(preimage) - transform.log_abs_det_jacobian(preimage, action).sum(
-            -1
-        )
-        return action, log_prob
+        action = self.tanh(preimage)
+        base = torch.distributions.Normal(loc, scale, validate_args=False).log_prob(preimage).sum(-1)
+        return action, base - self.tanh.log_abs_det_jacobian(preimage, action).sum(-1)
 
     def losses(self, batch: TensorDict, eps_next: torch.Tensor, eps: torch.Tensor) -> dict:
         """The three SAC losses and the logged scalars of every member: each ``[K]``."""
@@ -419,39 +424,41 @@ def _train_together(members: list[Member], device) -> None:
     config = members[0].config
     budget, final_k = config["budget"], config["budget"]["final_k"]
     graph_only = config["net"]["kind"] == "gn"
-    active = []
+    active, collection = [], None
     try:
         for m in members:
             if m.progress.frames >= budget["total_frames"]:
                 m.finish("done", final_k)
-                continue
-            with m.stream():
-                m.collector = _collector(m.agent, m.config, m.progress, m.state, device)
-                m.batches = iter(m.collector)
-                _evaluate_the_fault(m.agent, m.config, m.progress, m.logger, m.writer, m.on_eval)
-            active.append(m)
+            else:
+                active.append(m)
         if not active:
             return
         stack = StackedSAC([m.agent for m in active], config["sac"], _obs_keys(config), device)
+        collection = _collection(active, stack, device)
+        for m in active:
+            with m.stream():
+                _evaluate_the_fault(m.agent, m.config, m.progress, m.logger, m.writer, m.on_eval)
         first = active[0].progress.frames
         bar = tqdm(total=budget["total_frames"], initial=first, disable=not config["progress"], unit="frame")
         clock = [time.perf_counter(), first]
         while active:
             before = active[0].progress.frames
-            for m in active:  # each policy collects with the weights exported after the last updates
-                with m.stream():
-                    batch = next(m.batches)
+            random = before < budget["init_random_frames"]
+            for m, batch in zip(active, collection.collect(active, random)):
                 _store(m.agent, batch.reshape(-1), m.progress, m.logger, graph_only)
             if active[0].progress.frames > budget["init_random_frames"]:
                 n = max(1, round(batch.numel() * config["sac"]["utd"]))
-                stack, active = _updates(stack, active, n, device, final_k)
+                stack, left = _updates(stack, active, n, device, final_k)
+                if left and len(left) < len(active):
+                    collection = collection.keep(left, stack)
+                active = left
             frames = before + batch.numel()  # every member's count: they move in lockstep
             full = _crossed(before, frames, budget["checkpoint_every"]) or frames >= budget["total_frames"]
             for k, m in enumerate(active):
                 stack.export(k, m.agent, actor_only=not full)  # all of it only for a checkpoint
                 with m.stream():
                     ends = (m.config, m.chash, before, m.progress, m.logger, m.writer, m.run_dir, m.on_eval)
-                    _end_of_batch(m.agent, m.collector, *ends, list(clock))
+                    _end_of_batch(m.agent, collection.carrier(k, m), *ends, list(clock))
             clock[:] = [time.perf_counter(), frames]
             bar.update(frames - before)
             if frames >= budget["total_frames"]:
@@ -464,6 +471,164 @@ def _train_together(members: list[Member], device) -> None:
             if m.result["status"] == "running":
                 m.finish("failed", final_k, f"{type(e).__name__}: {e}")
         raise
+    finally:
+        if collection is not None:
+            collection.shutdown()
+
+
+def _collection(members: list[Member], stack: StackedSAC, device, states=None):
+    """How the members collect: all through one batched env (:class:`BatchedCollection`) where
+    their envs allow it, else each through its own lone collector (:class:`LoneCollectors`)."""
+    try:
+        return BatchedCollection(members, stack, device, states)
+    except _CannotBatch:
+        return LoneCollectors(members, device)
+
+
+class LoneCollectors:
+    """Each member collects with its own TorchRL ``Collector``, exactly as a lone run does."""
+
+    def __init__(self, members: list[Member], device):
+        for m in members:
+            with m.stream():
+                m.collector = _collector(m.agent, m.config, m.progress, m.state, device)
+                m.batches = iter(m.collector)
+
+    def collect(self, members: list[Member], random: bool) -> list[TensorDict]:
+        out = []
+        for m in members:  # (each collector knows its own random phase)
+            with m.stream():
+                out.append(next(m.batches))
+        return out
+
+    def carrier(self, k: int, m: Member):
+        return m.collector
+
+    def keep(self, members, stack):
+        return self  # a member that left shut its collector down (Member.finish)
+
+    def shutdown(self):
+        pass
+
+
+class _CannotBatch(Exception):
+    pass
+
+
+class _Carrier:
+    """Member ``k``'s row of the batched collector's carried step, where a checkpoint reads it."""
+
+    def __init__(self, carrier: TensorDict):
+        self._carrier = carrier
+
+
+class StackedPolicy(torch.nn.Module):
+    """The members' actors at once, for collection: ``(μ, σ)`` of every member from the stacked
+    parameters (:meth:`StackedSAC._pi`), then each member's own draw from its own stream — the
+    draw its lone collector makes: ``ε ~ N(0, I)`` for ``a = tanh(μ + σ ε)`` (TanhNormal's
+    ``rsample``), or in the random phase ``env.rand_action()`` (uniform in the action box)."""
+
+    def __init__(self, members: list[Member], stack: StackedSAC):
+        super().__init__()
+        self.members, self.stack, self.random, self.armed = members, stack, False, False
+
+    @torch.no_grad()
+    def forward(self, *obs):
+        stack = self.stack
+        loc, scale = stack._pi(stack.actor, [o.unsqueeze(1) for o in obs])
+        loc, scale = loc.squeeze(1), scale.squeeze(1)
+        if not self.armed:  # (a call outside collection, e.g. a collector probing its policy)
+            return loc, scale, torch.tanh(loc)
+        draws = []
+        for m in self.members:
+            with m.stream():
+                if self.random:
+                    draws.append(m.agent.env.rand_action()["action"])
+                else:
+                    draws.append(torch.empty(loc.shape[-1], device=loc.device).normal_())
+        if self.random:
+            return loc, scale, torch.stack(draws).to(loc.device)
+        return loc, scale, stack._sample(loc, scale, torch.stack(draws))[0]
+
+
+class BatchedCollection:
+    """Every member's env stepped as one TorchRL env of batch ``[K]``
+    (:func:`lrprl.envs.factory.batch_envs` over the members' own gymnasium envs) by one TorchRL
+    ``Collector`` with :class:`StackedPolicy`: one env step, one policy call and one collector
+    step for K members instead of K of each. Each member's row is its lone run's trajectory:
+    its env seeded as a lone collector seeds it, the same draws from its own stream, and on resume
+    its env snapshot, carried step and generator put back (``states``: each member's checkpoint
+    state, or — after a mate left — the in-memory state of where it stands)."""
+
+    def __init__(self, members: list[Member], stack: StackedSAC, device, states=None):
+        config = members[0].config
+        kwargs = [env_kwargs(m.config) for m in members]
+        budget, frames = config["budget"], members[0].progress.frames
+        states = states if states is not None else [m.state for m in members]
+        if any(s is not None and "env" not in s for s in states):
+            raise _CannotBatch("a checkpoint without an env snapshot resumes with a fresh episode")
+        try:
+            self.env = batch_envs([m.agent.env for m in members], kwargs, device=device)
+        except ValueError as e:
+            raise _CannotBatch(str(e)) from None
+        for m in members:
+            m.agent.env.set_seed(m.config["seed"] + frames)  # as the lone collector does
+        self.policy = StackedPolicy(members, stack)
+        keys = stack.obs_keys
+        self.collector = Collector(
+            self.env,
+            TensorDictModule(self.policy, in_keys=keys, out_keys=["loc", "scale", "action"]),
+            frames_per_batch=budget["frames_per_batch"] * len(members),
+            total_frames=-1,
+            init_random_frames=0,  # the policy draws the random phase's actions, member by member
+            device=device,
+            auto_register_policy_transforms=False,
+            trust_policy=True,  # (its parameters are the stack's, on ``device``)
+        )
+        self.batches = iter(self.collector)
+        if any(s is not None for s in states):
+            self._restore(members, states)
+
+    def _restore(self, members, states) -> None:
+        rows = []
+        for m, state in zip(members, states):
+            snapshot.restore(m.agent.env, state["env"])
+            rows.append(TensorDict(state["carrier"], batch_size=[]))
+            m.rng = state["torch_rng"]
+        self.collector._carrier.update(torch.stack(rows).to(self.collector._carrier.device))
+
+    def collect(self, members: list[Member], random: bool) -> list[TensorDict]:
+        self.policy.random, self.policy.armed = random, True
+        try:
+            batch = next(self.batches)
+        finally:
+            self.policy.armed = False
+        return list(batch.unbind(0))
+
+    def carrier(self, k: int, m: Member) -> _Carrier:
+        return _Carrier(self.collector._carrier[k])
+
+    def keep(self, members: list[Member], stack: StackedSAC) -> BatchedCollection:
+        """A collection of the members still training, each where it stands."""
+        carrier = self.collector._carrier
+        index = {id(m): k for k, m in enumerate(self.policy.members)}
+        states = [
+            {
+                "env": snapshot.snapshot(m.agent.env),
+                "carrier": carrier[index[id(m)]].clone().to_dict(),
+                "torch_rng": m.rng,
+            }
+            for m in members
+        ]
+        self.shutdown()
+        return _collection(members, stack, self.collector_device, states)
+
+    @property
+    def collector_device(self):
+        return self.policy.stack.device
+
+    def shutdown(self) -> None:
+        self.collector.shutdown()
 
 
 def _obs_keys(config: dict) -> list:

@@ -102,23 +102,80 @@ def make_env(
         reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
         centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
         lock_joints(model, joints, centers)
-    base = GymWrapper(gym_env, device=device)
-    if robot.goal:
+    zeroed = actions if block and block_mode == "zero_torque" else []
+    out = _wrap(GymWrapper(gym_env, device=device), robot.goal, graph, obs, occlude, zeroed)
+    if seed is not None:
+        out.set_seed(seed)
+    return out
+
+
+def _wrap(base, goal: bool, graph: EntityGraph, obs: str, occlude, zeroed, per_row: bool = False):
+    """``base`` (a ``GymWrapper``) with the transforms of a setting: float32, step count, episode
+    return, zero-torque blocking, occlusion, the graph. ``per_row``: ``occlude`` and ``zeroed``
+    hold one entry per row of a batched env (:func:`batch_envs`)."""
+    if goal:
         base.set_info_dict_reader(
             default_info_dict_reader(
-                ["is_success"], spec=[Unbounded(shape=(), dtype=torch.bool, device=device)]
+                ["is_success"], spec=[Unbounded(shape=base.batch_size, dtype=torch.bool, device=base.device)]
             )
         )
     transforms = [DoubleToFloat(), StepCounter(), RewardSum()]
-    if block and block_mode == "zero_torque":
-        transforms.append(ZeroTorque(actions))
-    if occlude:
-        transforms.append(OccludeEntities(graph, occlude))
-    observed = graph.without(occlude)
+    rows_zeroed = zeroed if per_row else [zeroed]
+    if any(rows_zeroed):
+        transforms.append(
+            ZeroTorque.per_row(rows_zeroed, len(graph.action_names)) if per_row else ZeroTorque(zeroed)
+        )
+    rows_occluded = occlude if per_row else [occlude]
+    if any(rows_occluded):
+        transforms.append(
+            OccludeEntities.per_row(graph, occlude) if per_row else OccludeEntities(graph, occlude)
+        )
+    observed = graph.without(rows_occluded[0])
     if obs == "graph":
         transforms.append(ToGraph(observed))
     out = TransformedEnv(base, Compose(*transforms))
     out.entity_graph = observed
-    if seed is not None:
-        out.set_seed(seed)
     return out
+
+
+def batch_envs(envs: Sequence[TransformedEnv], kwargs: Sequence[dict], device="cpu") -> TransformedEnv:
+    """One TorchRL env of batch ``[K]`` that steps the given envs' own gymnasium envs together.
+
+    ``envs[k]`` was built by ``make_env(**kwargs[k])``. The gymnasium envs (their models with any
+    locked joints, their random generators, their time limits) are the very objects ``envs[k]``
+    wraps, stepped by a gymnasium ``SyncVectorEnv`` without auto-reset (TorchRL resets the rows
+    that are done, as it resets a lone env), under one copy of the transforms: one TorchRL step
+    for K envs instead of K. Row ``k`` then follows exactly the trajectory ``envs[k]`` would
+    (tested), and :mod:`lrprl.envs.snapshot` of ``envs[k]`` still reads and writes its state.
+
+    Members may differ in their blocked joints and, for flat observations, in the entities they
+    occlude (as many dims each); anything else must be equal (``ValueError``).
+    """
+    import gymnasium as gym
+
+    setting = ("occlude", "block", "block_mode", "seed")
+    first = {k: v for k, v in kwargs[0].items() if k not in setting}
+    for kw in kwargs:
+        if {k: v for k, v in kw.items() if k not in setting} != first:
+            raise ValueError(f"batch_envs: members differ beyond their settings: {first} vs {kw}")
+    graphs = [validate(kw["env"], kw.get("obs", "flat"), kw.get("occlude", ()), kw.get("block", ()),
+                       kw.get("block_mode", "lock"), kw.get("include_rootx", False)) for kw in kwargs]  # fmt: skip
+    graph = graphs[0][0]
+    occlude = [g[1] for g in graphs]
+    if len({len(OccludeEntities.kept_dims(graph, o)) for o in occlude}) > 1 or (
+        first.get("obs") == "graph" and len(set(occlude)) > 1
+    ):
+        raise ValueError("batch_envs: members' observations differ in shape")
+    zeroed = [  # (locked joints live in each member's own model)
+        [graph.action_names.index(j) for j in g[2]] if kw.get("block_mode") == "zero_torque" else []
+        for g, kw in zip(graphs, kwargs)
+    ]
+    vector = gym.vector.SyncVectorEnv(
+        [lambda e=e: e.base_env._env for e in envs], autoreset_mode=gym.vector.AutoresetMode.DISABLED
+    )
+    base = GymWrapper(vector, device=device)
+    if len(set(occlude)) == 1 and all(z == zeroed[0] for z in zeroed):
+        return _wrap(
+            base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude[0], zeroed[0]
+        )
+    return _wrap(base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude, zeroed, True)

@@ -82,13 +82,26 @@ class OccludeEntities(Transform):
 
     def __init__(self, graph: EntityGraph, entities: Sequence[str], in_key="observation"):
         super().__init__(in_keys=[in_key], out_keys=[in_key])
-        entities = graph.check_entities(entities)
-        dropped = {i for e in entities for i in graph.obs_indices[e]}
-        kept = [i for i in range(graph.obs_dim) if i not in dropped]
-        self.entities = entities
-        self.register_buffer("kept", torch.as_tensor(kept, dtype=torch.long))
+        self.entities = graph.check_entities(entities)
+        self.register_buffer("kept", torch.as_tensor(self.kept_dims(graph, entities), dtype=torch.long))
+
+    @staticmethod
+    def kept_dims(graph: EntityGraph, entities: Sequence[str]) -> list[int]:
+        dropped = {i for e in graph.check_entities(entities) for i in graph.obs_indices[e]}
+        return [i for i in range(graph.obs_dim) if i not in dropped]
+
+    @classmethod
+    def per_row(cls, graph: EntityGraph, rows: Sequence[Sequence[str]]) -> OccludeEntities:
+        """Row ``k`` of a batched env ``[K]`` loses entities ``rows[k]`` (as many dims each):
+        ``x'[k] = x[k, kept[k]]``. The members of a pack of settings occlude different entities."""
+        out = cls(graph, rows[0])
+        out.entities = [graph.check_entities(r) for r in rows]
+        out.kept = torch.as_tensor([cls.kept_dims(graph, r) for r in rows], dtype=torch.long)
+        return out
 
     def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.kept.ndim == 2:  # per row of a batched env: obs [K, d]
+            return obs.gather(-1, self.kept)
         return obs[..., self.kept]
 
     def _reset(self, tensordict, tensordict_reset):
@@ -98,7 +111,7 @@ class OccludeEntities(Transform):
         key = self.in_keys[0]
         spec = observation_spec[key]
         observation_spec[key] = Unbounded(
-            shape=(*spec.shape[:-1], len(self.kept)), dtype=spec.dtype, device=spec.device
+            shape=(*spec.shape[:-1], self.kept.shape[-1]), dtype=spec.dtype, device=spec.device
         )
         return observation_spec
 
@@ -114,7 +127,18 @@ class ZeroTorque(Transform):
         super().__init__(in_keys_inv=[in_key], out_keys_inv=[in_key])
         self.register_buffer("blocked", torch.as_tensor(list(action_indices), dtype=torch.long))
 
+    @classmethod
+    def per_row(cls, rows: Sequence[Sequence[int]], n_actions: int) -> ZeroTorque:
+        """Row ``k`` of a batched env ``[K]`` has action elements ``rows[k]`` blocked."""
+        out = cls([])
+        out.blocked = torch.zeros(len(rows), n_actions, dtype=torch.bool)
+        for k, row in enumerate(rows):
+            out.blocked[k, list(row)] = True
+        return out
+
     def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:
+        if self.blocked.dtype == torch.bool:  # a mask per row
+            return action.masked_fill(self.blocked, 0)
         action = action.clone()
         action[..., self.blocked] = 0
         return action
