@@ -11,7 +11,14 @@ from helpers import TINY, config
 
 from lrprl import run
 from lrprl.config import member_configs, seed_starts, setting_packs
-from lrprl.ensemble import StackedSAC, _obs_keys, train_ensemble
+from lrprl.ensemble import (
+    BatchedCollection,
+    LoneCollectors,
+    StackedSAC,
+    _CannotBatch,
+    _obs_keys,
+    train_ensemble,
+)
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
 from lrprl.mcap_log import read_log
@@ -232,7 +239,17 @@ def test_a_job_of_a_pack_trains_every_setting_for_every_seed():
         member_configs(job | {"setting": "block:foot"})
 
 
-def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path):
+@pytest.mark.parametrize("collection", ["batched", "lone collectors"])
+def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path, monkeypatch, collection):
+    """Through one batched env (the default), and through a collector per member (the fallback,
+    e.g. for checkpoints without an env snapshot)."""
+
+    def refuse(*_):
+        if collection == "batched":
+            raise AssertionError("the members should step one batched env")
+        raise _CannotBatch("testing the fallback")
+
+    monkeypatch.setattr(LoneCollectors if collection == "batched" else BatchedCollection, "__init__", refuse)
     cfg = config("net=mlp", *SHORT)
     dirs = {("standard", 1): tmp_path / "standard/seed1", ("block:foot", 1): tmp_path / "block/seed1"}
     packed = train_ensemble(cfg, dirs)

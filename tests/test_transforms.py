@@ -5,6 +5,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from lrprl.envs import entity_graph, make_env
+from lrprl.envs.factory import batch_envs
 from lrprl.envs.transforms import ToGraph
 
 pytestmark = pytest.mark.fast
@@ -123,3 +124,47 @@ def test_every_module_imports_on_its_own(module):
         [sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+MEMBERS = {  # a pack's members: different occlusions of one size, locked and zero-torque joints
+    "fetch_reach": [
+        {"occlude": ["shoulder_pan"], "block": ["shoulder_lift"]},
+        {"occlude": ["elbow_flex"]},
+        {"occlude": ["wrist_roll"], "block": ["elbow_flex"], "block_mode": "zero_torque"},
+    ],
+    "walker2d": [{}, {"block": ["foot"], "block_mode": "zero_torque"}, {"block": ["thigh_left"]}],
+}
+
+
+@pytest.mark.parametrize("robot", ["fetch_reach", "walker2d"])
+def test_a_batched_env_steps_each_row_exactly_as_its_lone_env(robot):
+    """Same seeds and actions: every key of every step (resets included) of row k equals env k alone."""
+    kwargs = [{"env": robot, **m} for m in MEMBERS[robot]]
+    lone, members = [make_env(**kw) for kw in kwargs], [make_env(**kw) for kw in kwargs]
+    batched = batch_envs(members, kwargs)
+    for k, (a, b) in enumerate(zip(lone, members)):
+        a.set_seed(10 + k), b.set_seed(10 + k)
+    tds, btd = [e.reset() for e in lone], batched.reset()
+    g = torch.Generator().manual_seed(0)
+    dones = 0
+    for _ in range(120 if robot == "fetch_reach" else 300):
+        actions = torch.rand(len(lone), *lone[0].action_spec.shape, generator=g) * 2 - 1
+        steps = []
+        for k, env in enumerate(lone):
+            tds[k]["action"] = actions[k]
+            step, tds[k] = env.step_and_maybe_reset(tds[k])
+            steps.append(step)
+        btd["action"] = actions
+        bstep, btd = batched.step_and_maybe_reset(btd)
+        assert (torch.stack(steps) == bstep).all()
+        dones += int(bstep["next", "done"].sum())
+    assert dones >= 2  # resets were part of it
+
+
+def test_a_batched_env_refuses_members_of_other_shapes_or_robots():
+    with pytest.raises(ValueError, match="shape"):
+        kwargs = [{"env": "walker2d", "occlude": ["foot"]}, {"env": "walker2d", "occlude": ["torso"]}]
+        batch_envs([make_env(**kw) for kw in kwargs], kwargs)
+    with pytest.raises(ValueError, match="differ"):
+        kwargs = [{"env": "walker2d"}, {"env": "walker2d", "max_episode_steps": 200}]
+        batch_envs([make_env(**kw) for kw in kwargs], kwargs)
