@@ -1,14 +1,22 @@
-"""Seed ensembles: K independent SAC runs trained in one process, their updates batched.
+"""Seed ensembles: K independent SAC runs trained in one process, their steps batched.
 
 Each member is a whole run, built and kept exactly as :func:`lrprl.sac.train` builds a lone one:
 its own config (only the seed differs, or the seed and the setting in a pack of settings of one
-network shape, ``ensemble.settings``), env and eval env, collector, replay buffer, run
-directory (lock, ``result.json``, ``run.mcap``, ``checkpoints/``) and its own **RNG stream**
-(the global torch generator's state, swapped in whenever the member draws: collecting, sampling
-its batch, drawing its noise). Members share no data and no gradients; what they share is the
-arithmetic of the update. :class:`StackedSAC` stacks the members' parameters along a leading
-member axis ``k`` and computes all K SAC steps at once, the networks called through
-``torch.vmap`` over the stacked parameters (one batched matmul per layer instead of K small ones).
+network shape, ``ensemble.settings``), env and eval env, replay buffer, run directory (lock,
+``result.json``, ``run.mcap``, ``checkpoints/``) and its own **RNG stream** (the global torch
+generator's state, swapped in whenever the member draws: its random-phase and exploration
+actions, its batch, its noise). Members share no data and no gradients; what they share is
+arithmetic. ``lrprl-train`` trains a lone run as an ensemble of one.
+
+* **Collection** (:class:`BatchedCollection`): the members' own gymnasium envs step as one
+  TorchRL env of batch ``[K]`` (:func:`lrprl.envs.factory.batch_envs`: a gymnasium
+  ``SyncVectorEnv`` without auto-reset under one copy of the transforms) through one TorchRL
+  ``Collector``, the actions from :class:`StackedPolicy`; row k is member k's lone trajectory
+  (tested). Members whose envs cannot share one (a checkpoint without an env snapshot) fall back
+  to a TorchRL collector each (:class:`LoneCollectors`).
+* **Update** (:class:`StackedSAC`): the parameters are stacked along a leading member axis ``k``
+  and all K SAC steps computed at once: MLPs as one ``baddbmm`` per layer over the members (and
+  the twin critics), the GN through ``torch.vmap`` over the stacked parameters.
 
 The loss is TorchRL ``SACLoss``'s (v2: twin Q, no value net, automatic temperature), term for
 term, per member k on its own batch ``(s, a, r, s', terminated)``::
