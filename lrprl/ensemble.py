@@ -629,11 +629,7 @@ class BatchedCollection:
             for m in members
         ]
         self.shutdown()
-        return _collection(members, stack, self.collector_device, states)
-
-    @property
-    def collector_device(self):
-        return self.policy.stack.device
+        return _collection(members, stack, stack.device, states)
 
     def shutdown(self) -> None:
         self.collector.shutdown()
