@@ -93,9 +93,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/train_throughput.py
 	$(PY) bench/lrp_throughput.py
-	$(PY) bench/ensemble_throughput.py
+	$(PY) bench/ensemble_throughput.py --sizes 1 8 32 --nets mlp64 mlp --updates 10 --repeats 3
+	$(PY) bench/ensemble_throughput.py --sizes 1 8 --nets gn --updates 5 --repeats 3
 	$(PY) bench/ensemble_throughput.py --loop --sizes 1 8 32 --nets mlp64 mlp --frames 1200
-	$(PY) bench/ensemble_throughput.py --loop --sizes 1 8 --nets gn --frames 240
+	$(PY) bench/ensemble_throughput.py --loop --sizes 1 --nets gn --frames 240
 
 # The same benchmark plus Stable-Baselines3's SAC, from a side environment (.venv-sb3) that sees
 # .venv's packages and adds only SB3 (and pandas) on top.
