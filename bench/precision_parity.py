@@ -1,7 +1,7 @@
 """bf16 vs fp32 learning-curve parity from two finished ensembles (or any runs), as the README reports it.
 
     lrprl-train env=walker2d net=mlp budget=reduced budget.total_frames=30000 budget.eval_every=3000 \\
-        budget.eval_episodes=5 ensemble.size=3 sac.precision=fp32 torch_threads=1 hydra.run.dir=P/fp32/seed0
+        budget.eval_episodes=5 ensemble.size=5 sac.precision=fp32 torch_threads=1 hydra.run.dir=P/fp32/seed0
     (the same with sac.precision=bf16 into P/bf16/seed0), then
     python bench/precision_parity.py P/fp32 P/bf16
 
