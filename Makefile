@@ -97,6 +97,7 @@ bench: $(STAMP)
 	$(PY) bench/ensemble_throughput.py --sizes 1 8 --nets gn --updates 5 --repeats 3
 	$(PY) bench/ensemble_throughput.py --loop --sizes 1 8 32 --nets mlp64 mlp --frames 1200
 	$(PY) bench/ensemble_throughput.py --loop --sizes 1 --nets gn --frames 240
+	$(PY) bench/ensemble_throughput.py --loop --sizes 32 --nets mlp64 mlp --frames 1200 --precision bf16
 
 # The same benchmark plus Stable-Baselines3's SAC, from a side environment (.venv-sb3) that sees
 # .venv's packages and adds only SB3 (and pandas) on top.

@@ -1,7 +1,7 @@
 """Seed ensembles against lone runs, on Walker2d, batch 256, measured in the same run.
 
     python bench/ensemble_throughput.py [--sizes 1 4 16] [--nets mlp gn mlp64] [--updates 20] [--device cpu]
-    python bench/ensemble_throughput.py --loop [--sizes 1 8 32] [--frames 1200] [--nets mlp mlp64 gn]
+    python bench/ensemble_throughput.py --loop [--sizes 1 8 32] [--frames 1200] [--nets mlp mlp64 gn] [--precision bf16]
 
 Default: per-agent SAC updates/s of K lone agents (TorchRL ``SACLoss``, one after the other, as
 K processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap), fp32
@@ -61,22 +61,25 @@ def _runs(args) -> None:
             train(OmegaConf.create(cfg | {"seed": seed}), Path(root) / f"seed{seed}")
 
 
-def loop(net: str, k: int, frames: int, device: str) -> dict[str, float]:
-    """Agent-frames/s of K seeds: in 2 single-agent processes (joblib's way), in 2 processes of
-    K/2-member ensembles (a sweep on the local launcher), and in one K-member ensemble."""
+def loop(net: str, k: int, frames: int, device: str, precision: str = "fp32") -> dict[str, float]:
+    """Agent-frames/s of K seeds: in 2 single-agent processes (joblib's way, fp32), in 2 processes
+    of K/2-member ensembles (a sweep on the local launcher), and in one K-member ensemble (both at
+    ``precision``)."""
     cfg = config(net, device)
     cfg["budget"] |= {"total_frames": frames, "init_random_frames": frames // 3, "eval_every": 0,
                       "checkpoint_every": 0, "frames_per_batch": 50}  # fmt: skip
+    ens = config(net, device, precision) | {"budget": cfg["budget"]}
     rates = {}
     with tempfile.TemporaryDirectory() as root:
         for name, together in (("lone x2", False), ("ensemble x2", True)):
             start = time.perf_counter()
-            jobs = [(cfg, list(range(k))[i::2], f"{root}/{name}", together) for i in range(min(k, 2))]
+            run_cfg = ens if together else cfg
+            jobs = [(run_cfg, list(range(k))[i::2], f"{root}/{name}", together) for i in range(min(k, 2))]
             with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
                 pool.map(_runs, jobs)
             rates[name] = k * frames / (time.perf_counter() - start)
         start = time.perf_counter()
-        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"one/seed{s}" for s in range(k)})
+        train_ensemble(OmegaConf.create(ens), {s: Path(root) / f"one/seed{s}" for s in range(k)})
         rates["ensemble x1"] = k * frames / (time.perf_counter() - start)
     return rates
 
@@ -123,15 +126,18 @@ def main() -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--loop", action="store_true", help="whole training runs, against 2 lone processes")
     p.add_argument("--frames", type=int, default=1500, help="--loop: frames per agent")
+    p.add_argument("--precision", default="fp32", help="--loop: the ensembles' sac.precision (lone: fp32)")
     args = p.parse_args()
     device = torch.device(args.device)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {device}")
     if args.loop:
-        print(f"agent-frames/s, {args.frames} frames per agent; ratios against 2 lone processes")
+        print(
+            f"agent-frames/s, {args.frames} frames per agent, ensembles in {args.precision}; ratios against 2 lone fp32 processes"
+        )
         print(f"{'net':6} {'K':>3} {'lone x2':>8} {'ens x2':>8} {'ens x1':>8} {'x2/lone':>8} {'x1/lone':>8}")
         for net in args.nets:
             for k in args.sizes:
-                r = loop(net, k, args.frames, args.device)
+                r = loop(net, k, args.frames, args.device, args.precision)
                 base = r["lone x2"]
                 print(
                     f"{net:6} {k:>3} {base:>8.1f} {r['ensemble x2']:>8.1f} {r['ensemble x1']:>8.1f}"
