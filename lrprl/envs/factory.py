@@ -103,16 +103,16 @@ def make_env(
         centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
         lock_joints(model, joints, centers)
     zeroed = actions if block and block_mode == "zero_torque" else []
-    out = _wrap(GymWrapper(gym_env, device=device), robot.goal, graph, obs, occlude, zeroed)
+    out = _wrap(GymWrapper(gym_env, device=device), robot.goal, graph, obs, [occlude], [zeroed])
     if seed is not None:
         out.set_seed(seed)
     return out
 
 
-def _wrap(base, goal: bool, graph: EntityGraph, obs: str, occlude, zeroed, per_row: bool = False):
+def _wrap(base, goal: bool, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
     """``base`` (a ``GymWrapper``) with the transforms of a setting: float32, step count, episode
-    return, zero-torque blocking, occlusion, the graph. ``per_row``: ``occlude`` and ``zeroed``
-    hold one entry per row of a batched env (:func:`batch_envs`)."""
+    return, zero-torque blocking, occlusion, the graph. ``occlude`` and ``zeroed`` hold one entry
+    per row of ``base`` (one for a lone env); rows that differ get per-row transforms."""
     if goal:
         base.set_info_dict_reader(
             default_info_dict_reader(
@@ -120,17 +120,17 @@ def _wrap(base, goal: bool, graph: EntityGraph, obs: str, occlude, zeroed, per_r
             )
         )
     transforms = [DoubleToFloat(), StepCounter(), RewardSum()]
-    rows_zeroed = zeroed if per_row else [zeroed]
-    if any(rows_zeroed):
+    if any(zeroed):
+        same = all(z == zeroed[0] for z in zeroed)
         transforms.append(
-            ZeroTorque.per_row(rows_zeroed, len(graph.action_names)) if per_row else ZeroTorque(zeroed)
+            ZeroTorque(zeroed[0]) if same else ZeroTorque.per_row(zeroed, len(graph.action_names))
         )
-    rows_occluded = occlude if per_row else [occlude]
-    if any(rows_occluded):
+    if any(occlude):
+        same = len(set(occlude)) == 1
         transforms.append(
-            OccludeEntities.per_row(graph, occlude) if per_row else OccludeEntities(graph, occlude)
+            OccludeEntities(graph, occlude[0]) if same else OccludeEntities.per_row(graph, occlude)
         )
-    observed = graph.without(rows_occluded[0])
+    observed = graph.without(occlude[0])
     if obs == "graph":
         transforms.append(ToGraph(observed))
     out = TransformedEnv(base, Compose(*transforms))
@@ -174,8 +174,4 @@ def batch_envs(envs: Sequence[TransformedEnv], kwargs: Sequence[dict], device="c
         [lambda e=e: e.base_env._env for e in envs], autoreset_mode=gym.vector.AutoresetMode.DISABLED
     )
     base = GymWrapper(vector, device=device)
-    if len(set(occlude)) == 1 and all(z == zeroed[0] for z in zeroed):
-        return _wrap(
-            base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude[0], zeroed[0]
-        )
-    return _wrap(base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude, zeroed, True)
+    return _wrap(base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude, zeroed)
