@@ -17,10 +17,10 @@ explain_during_training: false   # log LRP relevance (/relevance) at every evalu
 
 hydra:
   run:   # deterministic, so relaunching the same command resumes the run
-    dir: runs/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
+    dir: runs/${lrprl.run_dir:}
   sweep:
     dir: multirun/${sweep_name}
-    subdir: ${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
+    subdir: ${lrprl.run_dir:}
   job:
     chdir: false
   callbacks:

@@ -13,7 +13,7 @@ from enum import Enum
 
 from hydra.core.config_store import ConfigStore
 
-from lrprl.run import run_path
+from lrprl.run import run_path_of
 from lrprl.setting import all_settings as settings_of
 from lrprl.setting import of_config
 
@@ -60,7 +60,7 @@ class AblationConfig:
 
 class Precision(Enum):
     fp32 = "fp32"
-    bf16 = "bf16"  # autocast of the networks' matmuls (lrprl.sac.autocast)
+    bf16 = "bf16"  # autocast of the networks' matmuls (lrprl.sac.member_axis.autocast)
 
 
 @dataclass
@@ -77,7 +77,7 @@ class SACConfig:
 
 @dataclass
 class EnsembleConfig:
-    # K: the job of seed s trains seeds s … s+K−1 together in one process (lrprl.ensemble), each
+    # K: the job of seed s trains seeds s … s+K−1 together in one process (lrprl.sac.loop), each
     # member its own run directory <setting>/seed<k>; 1 = one run per process
     size: int = 1
     # settings trained together by one job, each x `size` seeds (their networks must have one
@@ -205,20 +205,23 @@ def _plain(value):
     return getattr(value, "name", value)
 
 
-def setting_tag(kind, entities, joints, mode, setting="") -> str:
-    """The run-directory name of a config's ablation (:attr:`lrprl.setting.Setting.tag`)."""
-    ablation = {
-        "kind": _plain(kind),
-        "entities": list(entities),
-        "joints": list(joints),
-        "mode": _plain(mode),
+def run_dir(layout: str = "", *, _root_) -> str:
+    """``${lrprl.run_dir:}``: the job's run directory inside ``runs/`` or a sweep,
+    :func:`lrprl.run.run_path_of` of the config being composed; ``${lrprl.run_dir:adaptation}``
+    puts ``adapted/`` or ``scratch/`` first (by ``init_from``)."""
+    from omegaconf import OmegaConf
+
+    if layout not in ("", "adaptation"):
+        raise ValueError(f"lrprl.run_dir: unknown layout {layout!r}; valid: '' or adaptation")
+    config = {
+        "env": {"name": _plain(_root_.env.name)},
+        "net": {"kind": _plain(_root_.net.kind)},
+        "ablation": OmegaConf.to_container(_root_.ablation, resolve=True, enum_to_str=True),
+        "setting": _root_.setting,
+        "seed": _root_.seed,
+        "init_from": _root_.get("init_from"),
     }
-    return of_config({"ablation": ablation, "setting": setting}).tag
-
-
-def run_dir(env, net, setting_tag: str, seed) -> str:
-    """``<env>/<net>/<setting tag>/seed<seed>`` (:func:`lrprl.run.run_path`)."""
-    return run_path(_plain(env), _plain(net), setting_tag, seed)
+    return run_path_of(config, origin=layout == "adaptation")
 
 
 def all_settings(env: str, kinds: str = "standard+occlude+block") -> str:
@@ -228,11 +231,6 @@ def all_settings(env: str, kinds: str = "standard+occlude+block") -> str:
 
     wanted = kinds.split("+")
     return ",".join(str(s) for s in settings_of(entity_graph(env)) if s.kind in wanted)
-
-
-def origin(init_from) -> str:
-    """The run-directory prefix of an adaptation sweep: ``adapted`` (from a trained run) or ``scratch``."""
-    return "adapted" if init_from else "scratch"
 
 
 def setting_packs(env: str, net: str = "mlp") -> str:
@@ -289,6 +287,24 @@ def seed_starts(n_seeds: int, size: int) -> str:
     return f"range(0,{n_seeds},{size})"
 
 
+def resolve_device(name: str):
+    """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N`` as a ``torch.device``; a
+    ``ValueError`` for a device this machine does not have."""
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N") from None
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"unsupported device {name!r}; valid: auto, cpu, cuda, cuda:N")
+    if device.type == "cuda" and (device.index or 0) >= torch.cuda.device_count():
+        raise ValueError(f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)")
+    return device
+
+
 def check_train(config: dict) -> None:
     """Ranges the schema's types cannot express; a ``ValueError`` naming the first bad value."""
     b, sac, net, env = config["budget"], config["sac"], config["net"], config["env"]
@@ -335,9 +351,7 @@ def register() -> None:
     ConfigStore.instance().store(name="report_schema", node=ReportConfig)
     from omegaconf import OmegaConf
 
-    OmegaConf.register_new_resolver("lrprl.setting_tag", setting_tag, replace=True)
-    OmegaConf.register_new_resolver("lrprl.run_path", run_dir, replace=True)
+    OmegaConf.register_new_resolver("lrprl.run_dir", run_dir, replace=True)
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
-    OmegaConf.register_new_resolver("lrprl.origin", origin, replace=True)
     OmegaConf.register_new_resolver("lrprl.seed_starts", seed_starts, replace=True)
     OmegaConf.register_new_resolver("lrprl.setting_packs", setting_packs, replace=True)

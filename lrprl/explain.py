@@ -30,7 +30,6 @@ from lrprl.nets.builders import build_actor
 from lrprl.run import CHECKPOINTS, LOG, RESULT, find_runs, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
-ACTOR_PREFIX = "actor_network_params."  # where TorchRL's SACLoss keeps the actor's parameters
 
 
 def load_policy(run_dir: Path, device="cpu"):
@@ -49,9 +48,10 @@ def load_policy(run_dir: Path, device="cpu"):
         net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
     )
     env.close()
-    saved = checkpoint.load_state(ckpt)["loss"]
-    weights = {k.removeprefix(ACTOR_PREFIX): v for k, v in saved.items() if k.startswith(ACTOR_PREFIX)}
-    actor.load_state_dict(weights)
+    saved = checkpoint.load_state(ckpt)
+    if "actor" not in saved:
+        raise checkpoint.CheckpointError(f"checkpoint {ckpt} was written by lrprl 0.1 (another layout); retrain the run")
+    actor.load_state_dict(saved["actor"])
     return actor.to(device), config, int(ckpt.name)
 
 
@@ -92,9 +92,8 @@ def during_training(config: dict):
     rule = dict(settings["rule"])
     rule = make_rule(rule.pop("name"), **rule)
 
-    def log_relevance_of(frames, states, agent, writer):
-        graph = agent.env.entity_graph
-        r = algorithm1(agent.actor, graph, states, rule, settings["sign"], settings["seed_at"])
+    def log_relevance_of(frames, states, actor, graph, writer):
+        r = algorithm1(actor, graph, states, rule, settings["sign"], settings["seed_at"])
         message = relevance_message(r, frames, graph.action_names, graph.entities, source="training")
         writer.log(RELEVANCE_TOPIC, message)
         return {k: message[k] for k in ("entity_importance", "joint_importance")}  # into the eval curve

@@ -10,8 +10,10 @@ sweep validator read it).
     <run>/checkpoints/   the newest two checkpoints (lrprl.checkpoint)
     <run>/.hydra/        Hydra's record of the resolved config
 
-Runs live at ``<root>/<env>/<net>/<setting tag>/seed<k>`` (:func:`run_path`), so relaunching a
-command finds its run again. Pure Python: no torch, no MuJoCo.
+This module owns the layout: runs live at ``<root>/<env>/<net>/<setting tag>/seed<k>``
+(:func:`run_path_of`; adaptation sweeps put ``adapted/`` or ``scratch/`` first), so relaunching a
+command finds its run again; ``conf/`` names it with one resolver, ``${lrprl.run_dir:}``, and an
+ensemble's members are placed by :func:`member_dirs`. Pure Python: no torch, no MuJoCo.
 """
 
 from __future__ import annotations
@@ -93,8 +95,29 @@ def run_path(env: str, net: str, setting_tag: str, seed: int) -> str:
     return f"{env}/{net}/{setting_tag}/seed{seed}"
 
 
-def run_path_of(config: dict) -> str:
-    return run_path(config["env"]["name"], config["net"]["kind"], of_config(config).tag, config["seed"])
+def run_path_of(config: dict, origin: bool = False) -> str:
+    """A run's place in the layout; ``origin``: under ``adapted/`` (``init_from`` set) or
+    ``scratch/``, as the adaptation sweeps lay out their two arms."""
+    path = run_path(config["env"]["name"], config["net"]["kind"], of_config(config).tag, config["seed"])
+    return f"{'adapted' if config.get('init_from') else 'scratch'}/{path}" if origin else path
+
+
+def member_dirs(job_dir: Path, config: dict, members: list[dict]) -> dict:
+    """Where each run of a job lives (``{seed: dir}``, or ``{(setting, seed): dir}`` for a pack
+    of settings): a lone run in the job's own directory. An ensemble's members sit beside it as
+    ``<setting tag>/seed<k>`` when that directory is the layout's (``…/<tag>/seed<seed>``: a sweep,
+    or the default ``runs/``), else below it (``hydra.run.dir=X`` → ``X/<tag>/seed<k>``)."""
+    packed = bool((config.get("ensemble") or {}).get("settings"))
+
+    def key(c):
+        return (c["setting"], c["seed"]) if packed else c["seed"]
+
+    job_dir = Path(job_dir)
+    if len(members) == 1:
+        return {key(members[0]): job_dir}
+    in_layout = job_dir.name == f"seed{config['seed']}" and job_dir.parent.name == of_config(config).tag
+    root = job_dir.parent.parent if in_layout else job_dir
+    return {key(c): root / of_config(c).tag / f"seed{c['seed']}" for c in members}
 
 
 def read_result(run_dir) -> dict | None:

@@ -30,3 +30,11 @@ def train_cli(run_dir, *overrides, **kwargs):
     exe = os.path.join(os.path.dirname(sys.executable), "lrprl-train")
     cmd = [exe, *TINY, *overrides, f"hydra.run.dir={run_dir}"]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kwargs)
+
+
+def train_run(cfg, run_dir, on_eval=()):
+    """One run trained by what ``lrprl-train`` calls (:func:`lrprl.sac.train_job`): its result."""
+    from lrprl.sac import train_job
+
+    (result,) = train_job(cfg, run_dir, on_eval_of=lambda config: list(on_eval)).values()
+    return result

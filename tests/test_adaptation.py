@@ -7,7 +7,7 @@ import sys
 
 import pytest
 import torch
-from helpers import TINY, config
+from helpers import TINY, config, train_run
 
 from lrprl import checkpoint, run
 from lrprl.analysis import adaptation
@@ -24,7 +24,7 @@ def sources(tmp_path_factory):
     root = tmp_path_factory.mktemp("sources")
     for seed in (0, 1):
         cfg = config("env=fetch_reach", "net=mlp", f"seed={seed}", "explain_during_training=true")
-        train(
+        train_run(
             cfg, root / f"fetch_reach/mlp/standard/seed{seed}", on_eval=during_training(run.plain_config(cfg))
         )
     return root
@@ -48,7 +48,7 @@ def test_an_adapting_run_starts_from_the_source_and_records_it(sources, tmp_path
         if frames == 0:
             seen.update({k: v.clone() for k, v in agent.loss.state_dict().items()})
 
-    result = train(cfg, tmp_path / "adapted", on_eval=[at_the_fault])
+    result = train_run(cfg, tmp_path / "adapted", on_eval=[at_the_fault])
     assert seen.keys() == saved.keys()
     for key, value in seen.items():  # the broken robot was evaluated with the old policy, unchanged
         assert torch.equal(value, saved[key]), key
@@ -91,7 +91,7 @@ def test_a_missing_or_incompatible_source_is_refused_before_anything_is_written(
     net = [] if any(a.startswith("net=") for a in args) else ["net=mlp"]
     setting = [] if any(a.startswith("setting=") for a in args) else ["setting=block:elbow_flex"]
     with pytest.raises(ValueError, match=message):
-        train(config(*base, *net, *setting, *args), tmp_path / "run")
+        train_run(config(*base, *net, *setting, *args), tmp_path / "run")
     assert not (tmp_path / "run").exists()
 
 
@@ -172,7 +172,7 @@ def test_an_ensemble_of_adapting_runs_starts_each_member_from_its_own_source(sou
 
     cfg = config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}")
     out = train_ensemble(cfg, {s: tmp_path / f"seed{s}" for s in (0, 1)})
-    alone = train(
+    alone = train_run(
         config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}", "seed=1"),
         tmp_path / "alone",
     )

@@ -8,13 +8,13 @@ import sys
 import numpy as np
 import pytest
 import torch
-from helpers import config
+from helpers import config, train_run
 
 from lrprl import checkpoint
 from lrprl.explain import during_training, find_runs, load_policy
 from lrprl.mcap_log import read_log
 from lrprl.run import plain_config
-from lrprl.sac import train
+
 
 EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 
@@ -24,7 +24,7 @@ def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     for seed in (0, 1):
         cfg = config("env=fetch_reach", "net=gn", f"seed={seed}", "explain_during_training=true")
-        train(cfg, root / f"seed{seed}", on_eval=during_training(plain_config(cfg)))
+        train_run(cfg, root / f"seed{seed}", on_eval=during_training(plain_config(cfg)))
     (root / "broken").mkdir()
     (root / "broken" / "result.json").write_text(json.dumps({"status": "failed"}))
     return root
@@ -34,11 +34,11 @@ def test_loaded_policy_has_the_checkpointed_weights(sweep):
     actor, cfg, frames = load_policy(sweep / "seed0")
     assert frames == 400 and cfg["seed"] == 0
     state = checkpoint.load_state(checkpoint.latest(sweep / "seed0" / "checkpoints"))
-    saved = {k: v for k, v in state["loss"].items() if k.startswith("actor_network_params")}
-    assert saved
-    current = actor.state_dict()
-    for key, value in saved.items():
-        assert torch.equal(current[key.removeprefix("actor_network_params.")], value), key
+    trained = {k: v for k, v in state["sac"].items() if k.startswith("actor_network_params.")}
+    assert trained  # the member's slice of the stacked state it trained with
+    net = dict(actor.module[0].module.state_dict())
+    for key, value in trained.items():
+        assert torch.equal(net[key.removeprefix("actor_network_params.")], value), key
 
 
 def test_explain_app_over_a_sweep(sweep, tmp_path):

@@ -8,10 +8,10 @@ import subprocess
 import sys
 
 import pytest
-from helpers import config
+from helpers import config, train_run
 
 from lrprl.mcap_log import McapWriter, read_log
-from lrprl.sac import train
+
 
 INSPECT = os.path.join(os.path.dirname(sys.executable), "lrprl-inspect")
 
@@ -23,7 +23,7 @@ def run(*args):
 @pytest.fixture(scope="module")
 def run_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("run")
-    train(config("env=fetch_reach", "net=mlp"), d)
+    train_run(config("env=fetch_reach", "net=mlp"), d)
     return d / "run.mcap"
 
 

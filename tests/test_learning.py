@@ -2,10 +2,10 @@
 thousand frames of MLP-SAC beat a uniformly random policy on the deterministic evaluation."""
 
 import torch
-from helpers import config
+from helpers import config, train_run
 
 from lrprl.envs import make_env
-from lrprl.sac import EVAL_SEED_OFFSET, train
+from lrprl.sac import EVAL_SEED_OFFSET
 
 
 def test_eval_return_rises_above_a_random_policy(tmp_path):
@@ -22,7 +22,7 @@ def test_eval_return_rises_above_a_random_policy(tmp_path):
         "budget.final_k=3",
         "budget.checkpoint_every=0",
     )
-    result = train(cfg, tmp_path)
+    result = train_run(cfg, tmp_path)
     env = make_env("fetch_reach", gravity_compensation=True, seed=EVAL_SEED_OFFSET)
     random_return = sum(env.rollout(100)["next", "reward"].sum().item() for _ in range(20)) / 20
     curve = [e["return"] for e in result["eval_curve"]]

@@ -8,11 +8,11 @@ import time
 
 import pytest
 import torch
-from helpers import config, train_cli
+from helpers import config, train_cli, train_run
 
 from lrprl import checkpoint, run
 from lrprl.mcap_log import read_log
-from lrprl.sac import train
+
 
 KILLS = [
     # (robot, frame of the last checkpoint before the kill, prune done?)
@@ -46,13 +46,13 @@ def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, monk
         "budget.checkpoint_every=200",
         "budget.eval_every=300",
     )
-    full = train(cfg, tmp_path / "full")
+    full = train_run(cfg, tmp_path / "full")
     state = torch.load(tmp_path / "full" / "checkpoints" / f"{at:012d}" / "state.pt", weights_only=True)
     if robot == "walker2d":
         assert state["carrier"]["step_count"].item() > 0  # the kill falls inside an episode
     killed_copy(tmp_path / "full", tmp_path / "killed", at, pruned)
     monkeypatch.setattr(checkpoint, "KEEP", 2)
-    resumed = train(cfg, tmp_path / "killed")
+    resumed = train_run(cfg, tmp_path / "killed")
     assert resumed["eval_curve"] == full["eval_curve"]
     assert resumed["final_performance"] == full["final_performance"]
     assert (resumed["updates"], resumed["episodes"]) == (full["updates"], full["episodes"])
@@ -80,25 +80,25 @@ def test_two_launches_at_once_one_trains_one_refuses(tmp_path):
 
 def test_a_killed_run_refuses_another_config_and_a_failed_start_does_not(tmp_path, monkeypatch):
     cfg = config("env=fetch_reach", "net=mlp")
-    train(cfg, tmp_path / "killed")
+    train_run(cfg, tmp_path / "killed")
     (tmp_path / "killed" / "result.json").unlink()  # as a kill after the last checkpoint leaves it
     mtime = (tmp_path / "killed" / "run.mcap").stat().st_mtime_ns
     with pytest.raises(run.RunDirConflict, match="checkpoints of a run with a different config"):
-        train(config("env=fetch_reach", "net=mlp", "sac.lr=0.01", "sac.gamma=0.5"), tmp_path / "killed")
+        train_run(config("env=fetch_reach", "net=mlp", "sac.lr=0.01", "sac.gamma=0.5"), tmp_path / "killed")
     assert not (tmp_path / "killed" / "result.json").exists()
     assert (tmp_path / "killed" / "run.mcap").stat().st_mtime_ns == mtime
 
-    import lrprl.sac
+    import lrprl.sac.member
 
     def broken(*args):
         raise RuntimeError("out of memory")
 
-    monkeypatch.setattr(lrprl.sac, "build", broken)
+    monkeypatch.setattr(lrprl.sac.member, "build_actor_critic", broken)
     with pytest.raises(RuntimeError):
-        train(cfg, tmp_path / "early")
+        train_run(cfg, tmp_path / "early")
     assert run.read_result(tmp_path / "early")["status"] == "failed"
     monkeypatch.undo()
-    fixed = train(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path / "early")
+    fixed = train_run(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path / "early")
     assert fixed["status"] == "done"
 
 
@@ -114,7 +114,7 @@ def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monk
 
     monkeypatch.setattr(torch, "save", full_disk)
     with pytest.raises(checkpoint.CheckpointError, match="No space left on device.*last good checkpoint is"):
-        train(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)
+        train_run(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)
     ckpts = tmp_path / "checkpoints"
     assert not list(ckpts.glob(".tmp-*")) and checkpoint.latest(ckpts).name == f"{100:012d}"
     checkpoint.load_state(checkpoint.latest(ckpts))
@@ -122,7 +122,7 @@ def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monk
     assert result["status"] == "failed" and "No space left" in result["error"]
     monkeypatch.undo()
     assert (
-        train(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)["status"]
+        train_run(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)["status"]
         == "done"
     )
 
@@ -163,7 +163,7 @@ def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message)
 
 def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
     sweep = tmp_path / "sweep"
-    train(config("env=fetch_reach", "net=mlp"), sweep / "fetch_reach/mlp/standard/seed0")
+    train_run(config("env=fetch_reach", "net=mlp"), sweep / "fetch_reach/mlp/standard/seed0")
     other = tmp_path / "relevance.json"
     other.write_text(json.dumps({"env": "walker2d", "actions": [], "entities": []}))
     out = subprocess.run(

@@ -6,16 +6,17 @@ import time
 
 import pytest
 import torch
-from helpers import config, train_cli
+from helpers import config, train_cli, train_run
 
 from lrprl import checkpoint
 from lrprl.mcap_log import read_log
 from lrprl.sac import train
 
 
+
 @pytest.mark.parametrize("env", ["walker2d", "fetch_reach"])
 def test_a_short_gn_run_writes_all_files(tmp_path, env):
-    result = train(config(f"env={env}", "net=gn"), tmp_path)
+    result = train_run(config(f"env={env}", "net=gn"), tmp_path)
     assert result["status"] == "done" and result["frames"] == 400
     assert [e["frame"] for e in result["eval_curve"]] == [200, 400]
     on_disk = json.loads((tmp_path / "result.json").read_text())
@@ -34,13 +35,13 @@ def test_a_short_gn_run_writes_all_files(tmp_path, env):
 
 def test_same_seed_same_result_and_a_done_run_is_not_retrained(tmp_path):
     cfg = config("env=fetch_reach", "net=mlp", "seed=3")
-    a = train(cfg, tmp_path / "a")
-    b = train(cfg, tmp_path / "b")
+    a = train_run(cfg, tmp_path / "a")
+    b = train_run(cfg, tmp_path / "b")
     assert a == b
-    other = train(config("env=fetch_reach", "net=mlp", "seed=4"), tmp_path / "c")
+    other = train_run(config("env=fetch_reach", "net=mlp", "seed=4"), tmp_path / "c")
     assert other["eval_curve"] != a["eval_curve"]
     mtime = (tmp_path / "a" / "run.mcap").stat().st_mtime_ns
-    assert train(cfg, tmp_path / "a") == a
+    assert train_run(cfg, tmp_path / "a") == a
     assert (tmp_path / "a" / "run.mcap").stat().st_mtime_ns == mtime
 
 
@@ -85,38 +86,43 @@ def test_sigkill_then_relaunch_finishes_with_a_continuous_log(tmp_path):
     assert (tmp_path / ".hydra" / "config.yaml").exists()
 
 
-def test_a_non_finite_loss_marks_the_run_diverged_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
-    from torchrl.objectives import SACLoss
+@pytest.mark.parametrize("size", [1, 2])
+def test_a_non_finite_loss_marks_the_run_diverged_and_keeps_the_last_checkpoint(tmp_path, monkeypatch, size):
+    """The loss users train with turns NaN after the first checkpoint: alone, or for one member
+    of two (its mate trains on, to the end)."""
+    from lrprl.sac.loss import StackedSACLoss
 
-    forward, calls = SACLoss.forward, [0]
+    forward, calls = StackedSACLoss.forward, [0]
 
     def poisoned(self, td):
         out = forward(self, td)
         calls[0] += 1
-        if calls[0] > 250:  # after the first checkpoint (frame 200 + 50 updates)
-            out["loss_qvalue"] = out["loss_qvalue"] * float("nan")
+        if calls[0] > 250 and self.size == size:  # after the first checkpoint (frame 200 + 50 updates)
+            out["loss_qvalue"][0] = float("nan")  # member 0 (seed 0) only
         return out
 
-    monkeypatch.setattr(SACLoss, "forward", poisoned)
-    result = train(
-        config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=300", "budget.total_frames=1000"),
-        tmp_path,
-    )
+    monkeypatch.setattr(StackedSACLoss, "forward", poisoned)
+    cfg = config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=300", "budget.total_frames=1000")
+    dirs = {s: tmp_path / f"seed{s}" for s in range(size)}
+    results = train(cfg, dirs)
+    result = results[0]
     assert result["status"] == "diverged" and "non-finite" in result["error"]
-    assert json.loads((tmp_path / "result.json").read_text())["status"] == "diverged"
-    ckpt = checkpoint.latest(tmp_path / "checkpoints")
+    assert json.loads((dirs[0] / "result.json").read_text())["status"] == "diverged"
+    ckpt = checkpoint.latest(dirs[0] / "checkpoints")
     state = torch.load(ckpt / "state.pt", weights_only=True)
-    assert int(ckpt.name) == 300 and all(torch.isfinite(v).all() for v in state["loss"].values())
-    assert read_log(tmp_path / "run.mcap").complete
+    assert int(ckpt.name) == 300 and all(torch.isfinite(v).all() for v in state["sac"].values())
+    assert read_log(dirs[0] / "run.mcap").complete
+    if size == 2:
+        assert results[1]["status"] == "done" and results[1]["frames"] == 1000
 
 
 def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_error(tmp_path):
     cfg = config("env=fetch_reach", "net=mlp", "budget.total_frames=600")
-    done = train(cfg, tmp_path)
+    done = train_run(cfg, tmp_path)
     (tmp_path / "result.json").unlink()
     newest, older = sorted((tmp_path / "checkpoints").glob("0*"), reverse=True)[:2]
     (newest / "state.pt").write_bytes(b"not a checkpoint")
-    resumed = train(cfg, tmp_path)  # from the older checkpoint, to the same end
+    resumed = train_run(cfg, tmp_path)  # from the older checkpoint, to the same end
     assert resumed["status"] == "done" and resumed["frames"] == 600
     assert [e["frame"] for e in resumed["eval_curve"]] == [e["frame"] for e in done["eval_curve"]]
     (resume,) = read_log(tmp_path / "run.mcap").topic("/resume")[-1:]
@@ -125,7 +131,7 @@ def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_err
     for folder in (tmp_path / "checkpoints").glob("0*"):
         (folder / "state.pt").write_bytes(b"garbage")
     with pytest.raises(checkpoint.CheckpointError, match="unreadable"):
-        train(cfg, tmp_path)
+        train_run(cfg, tmp_path)
     assert json.loads((tmp_path / "result.json").read_text())["status"] == "failed"
 
 
@@ -150,6 +156,6 @@ def test_bad_overrides_fail_before_training(tmp_path, override, message):
 def test_a_run_directory_never_mixes_two_configs(tmp_path):
     from lrprl.run import RunDirConflict
 
-    train(config("env=fetch_reach", "net=mlp"), tmp_path)
+    train_run(config("env=fetch_reach", "net=mlp"), tmp_path)
     with pytest.raises(RunDirConflict, match="different config"):
-        train(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path)
+        train_run(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path)

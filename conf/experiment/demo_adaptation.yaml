@@ -19,7 +19,7 @@ budget:
   total_frames: 3000
 hydra:
   sweep:
-    subdir: ${lrprl.origin:${init_from}}/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
+    subdir: ${lrprl.run_dir:adaptation}
   sweeper:
     params:
       seed: ${lrprl.seed_starts:2,${ensemble.size}}   # 2 seeds, ensemble.size per job

@@ -16,7 +16,7 @@ explain_during_training: true
 init_buffer: empty   # the old transitions follow the old dynamics
 hydra:
   sweep:
-    subdir: ${lrprl.origin:${init_from}}/${lrprl.run_path:${env.name},${net.kind},${lrprl.setting_tag:${ablation.kind},${ablation.entities},${ablation.joints},${ablation.mode},${setting}},${seed}}
+    subdir: ${lrprl.run_dir:adaptation}
   sweeper:
     params:
       seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job

@@ -1,4 +1,4 @@
-"""``lrprl-train``: train one GN- or MLP-SAC agent (``-m`` for a sweep). See conf/train.yaml."""
+"""``lrprl-train``: train GN- or MLP-SAC agents (``-m`` for a sweep). See conf/train.yaml."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 
 from lrprl.apps import one_line_errors
-from lrprl.config import member_configs, register
-from lrprl.setting import of_config
+from lrprl.config import register
 
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
 register()
@@ -33,34 +32,21 @@ def main(cfg) -> float:
     import torch
 
     from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
-    from lrprl.ensemble import train_ensemble
     from lrprl.explain import during_training
-    from lrprl.run import RunDirConflict, RunLocked, plain_config
+    from lrprl.run import RunDirConflict, RunLocked
+    from lrprl.sac import train_job
 
     hydra_cfg = HydraConfig.get()
     multirun = hydra_cfg.mode.name == "MULTIRUN"
     if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
         torch.set_num_threads(threads_per_job(hydra_cfg))
-    run_dir = Path(hydra_cfg.runtime.output_dir)
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
     with one_line_errors("lrprl-train", errors, reraise=multirun):
-        members = member_configs(plain_config(cfg))
-        if len(members) == 1:  # a lone run is an ensemble of one (the stacked update is faster)
-            dirs = {members[0]["seed"]: run_dir}
-        else:  # an ensemble: member k in <setting>/seed<k>, the job's own directory is the first's
-            packed = bool(cfg.ensemble.settings)
-            dirs = {
-                (c["setting"], c["seed"]) if packed else c["seed"]: (
-                    run_dir.parent.parent / of_config(c).tag if packed else run_dir.parent
-                )
-                / f"seed{c['seed']}"
-                for c in members
-            }
-        results = train_ensemble(cfg, dirs, on_eval_of=during_training)
-    for key, result in results.items():
+        results = train_job(cfg, hydra_cfg.runtime.output_dir, on_eval_of=during_training)
+    for run_dir, result in results.items():
         print(
             f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
-            f" -> {dirs[key]}"
+            f" -> {run_dir}"
         )
     return sum(r["final_performance"] for r in results.values()) / len(results)
 

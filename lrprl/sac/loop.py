@@ -1,0 +1,251 @@
+"""The training loop: K SAC runs in lockstep, their steps batched (a lone run is K = 1)::
+
+    every batch of ``frames_per_batch`` frames per member:
+        collect   one batched env step per frame for all members (random actions until
+                  ``init_random_frames``), each member's rows into its own replay buffer
+        update    past ``init_random_frames``, ``utd`` × frames times: each member samples its
+                  batch and draws ε', ε from its own stream; one :class:`StackedSACLoss`
+                  step (Adam) and TorchRL's ``SoftUpdate`` of the target critics
+        evaluate  every ``eval_every`` frames and at the end (:meth:`Member.evaluate`)
+        checkpoint every ``checkpoint_every`` frames and at the end (:meth:`Member.save`)
+
+A member whose loss is not finite is recorded ``diverged`` and leaves the stack; the others go
+on as they would have. Done runs are not retrained; members resumed at different frames train
+in groups of equal frame count.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import ExitStack
+from itertools import groupby
+from pathlib import Path
+
+import torch
+from torchrl.objectives import SoftUpdate
+from tqdm import tqdm
+
+from lrprl import run
+from lrprl.config import check_one_shape, check_train, member_configs, resolve_device
+from lrprl.envs import env_kwargs
+from lrprl.nets.builders import _obs_keys as obs_keys_of
+from lrprl.sac.collection import BatchedCollection
+from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
+from lrprl.sac.member import Member, open_member
+from lrprl.sac.member_state import export_policy, load_member_sac, load_moments, member_state
+
+
+class DivergedError(FloatingPointError):
+    pass
+
+
+def train_job(cfg, job_dir, on_eval_of=lambda config: []) -> dict:
+    """What ``lrprl-train`` runs for one Hydra job: every run the job's config names
+    (:func:`lrprl.config.member_configs`: ``ensemble.size`` seeds × ``ensemble.settings``) in its
+    directory (:func:`lrprl.run.member_dirs`): ``{run directory: result}``."""
+    config = run.plain_config(cfg)
+    dirs = run.member_dirs(Path(job_dir), config, member_configs(config))
+    results = train(config, dirs, on_eval_of)
+    return {dirs[key]: result for key, result in results.items()}
+
+
+def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
+    """Train the runs of ``run_dirs`` (``{seed: dir}`` or ``{(setting, seed): dir}``) together.
+
+    A ``done`` run with the same config is returned untouched, a killed one resumes from its
+    checkpoint; a run directory held by another trainer or holding another config is refused
+    before anything is written. ``on_eval_of(config)`` gives a run's evaluation callbacks.
+    """
+    base = run.plain_config(cfg)
+    check_train(base)
+    device = resolve_device(base["device"])
+    if base["torch_threads"]:
+        torch.set_num_threads(base["torch_threads"])
+    configs = {key: _member_config(base, key) for key in run_dirs}
+    for config in configs.values():
+        env_kwargs(config)  # every member's names, before anything is written
+    check_one_shape(list(configs.values()))
+    keys = obs_keys_of(base["net"]["kind"])
+    results, members, errors = {}, [], []
+    with ExitStack() as held:
+        todo = []
+        for key, run_dir in run_dirs.items():
+            config, run_dir = configs[key], Path(run_dir)
+            source = run.source_run(config) if config.get("init_from") else None
+            run_dir.mkdir(parents=True, exist_ok=True)
+            held.enter_context(run.lock(run_dir))  # one trainer per run directory
+            chash = run.config_hash(config)
+            previous = run.check(run_dir, chash)
+            if previous and previous.get("status") == "done":
+                results[key] = previous
+            else:
+                todo.append((key, config, chash, run_dir, source))
+        for key, config, chash, run_dir, source in todo:  # one that cannot start fails alone
+            try:
+                members.append((key, open_member(config, chash, run_dir, source, device, on_eval_of(config), _stored_keys(keys))))
+            except Exception as e:
+                errors.append(e)
+                results[key] = run.read_result(run_dir)
+        by_frames = sorted((m for _, m in members), key=lambda m: m.progress.frames)
+        for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
+            _train_together(list(group), keys, device)
+        results.update({key: m.result for key, m in members})
+    if errors:  # the job fails as a lone run would, after its other members have trained
+        raise errors[0]
+    return {key: results[key] for key in run_dirs}
+
+
+def _member_config(base: dict, key) -> dict:
+    """Run ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
+    setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
+    return base | {"setting": setting, "seed": seed}
+
+
+def _stored_keys(obs_keys) -> list:
+    """What the replay buffer keeps of a step: the loss's inputs."""
+    obs = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+    return [*obs, *[("next", *k) for k in obs], "action", ("next", "reward"), ("next", "terminated")]
+
+
+class Stack:
+    """The members' SAC state stacked: the loss, its ``SoftUpdate`` and one Adam."""
+
+    def __init__(self, members: list[Member], keys, states: list[dict | None]):
+        config = members[0].config
+        sac, n_actions = config["sac"], members[0].env.action_spec.shape[-1]
+        spec = members[0].env.action_spec.space
+        if not (torch.all(spec.low == -1) and torch.all(spec.high == 1)):
+            raise ValueError("the policies' actions must lie in [-1, 1] (TanhNormal without rescaling)")
+        self.loss = StackedSACLoss(
+            [m.policy_net for m in members],
+            [m.qvalues for m in members],
+            keys,
+            alpha_init=sac["alpha_init"],
+            target_entropy=-n_actions,  # SAC's −|A|
+            precision=sac["precision"],
+        ).make_value_estimator(gamma=sac["gamma"])
+        self.target = SoftUpdate(self.loss, tau=sac["tau"])
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=sac["lr"], foreach=True)
+        for k, state in enumerate(states):
+            if state is not None:
+                load_member_sac(self.loss, k, state["sac"])
+        load_moments(self.optimizer, [(s or {}).get("optimizer") or {} for s in states])
+
+    def step(self, out) -> None:
+        """One Adam step on the members' summed losses, then the soft target update."""
+        total = sum(out[key] for key in LOSSES).sum()
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        self.optimizer.step()
+        self.target.step()
+
+
+def _train_together(members: list[Member], keys, device) -> None:
+    """Members at the same frame count, in lockstep (module docstring)."""
+    config = members[0].config
+    budget = config["budget"]
+    active = [m for m in members if m.progress.frames < budget["total_frames"]]
+    for m in members:
+        if m not in active:
+            m.finish("done")
+    collection = None
+    try:
+        if not active:
+            return
+        states = [m.saved for m in active]
+        stack = Stack(active, keys, states)
+        collection = BatchedCollection(active, stack.loss, device, [s if s and "env" in s else None for s in states])
+        if active[0].progress.frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
+            _evaluate(active, stack)  # the trained policy, unchanged, on the broken robot
+        bar = tqdm(total=budget["total_frames"], initial=active[0].progress.frames, disable=not config["progress"], unit="frame")
+        clock = [time.perf_counter(), active[0].progress.frames]
+        while active:
+            before = active[0].progress.frames
+            for m, batch in zip(active, collection.collect(random=before < budget["init_random_frames"])):
+                m.store(batch.reshape(-1), _stored_keys(keys))
+            frames = active[0].progress.frames  # every member's: they move in lockstep
+            if frames > budget["init_random_frames"]:
+                n = max(1, round((frames - before) * config["sac"]["utd"]))
+                stack, left = _updates(stack, active, n, device)
+                if not left:
+                    break
+                if len(left) < len(active):
+                    collection = collection.without([active.index(m) for m in left], stack.loss, device)
+                    active = left
+            _end_of_batch(active, stack, collection, before, frames, clock)
+            bar.update(frames - before)
+            if frames >= budget["total_frames"]:
+                for m in active:
+                    m.finish("done")
+                active = []
+        bar.close()
+    except BaseException as e:
+        for m in members:
+            if m.result["status"] == "running":
+                m.finish("failed", f"{type(e).__name__}: {e}")
+        raise
+    finally:
+        if collection is not None:
+            collection.shutdown()
+
+
+def _evaluate(members: list[Member], stack: Stack) -> None:
+    for k, m in enumerate(members):
+        export_policy(stack.loss, k, m.policy_net)
+        with m.stream():
+            m.evaluate()
+
+
+def _end_of_batch(members: list[Member], stack: Stack, collection, before: int, frames: int, clock) -> None:
+    """Evaluate and checkpoint where their schedules were crossed (and at the end); log frames/s."""
+    budget = members[0].config["budget"]
+    end = frames >= budget["total_frames"]
+    if budget["eval_every"] > 0 and (_crossed(before, frames, budget["eval_every"]) or end):
+        _evaluate(members, stack)
+    now = time.perf_counter()
+    rate = (frames - clock[1]) / max(now - clock[0], 1e-9)
+    clock[:] = [now, frames]
+    for m in members:
+        m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
+    if _crossed(before, frames, budget["checkpoint_every"]) or end:
+        for k, m in enumerate(members):
+            export_policy(stack.loss, k, m.policy_net)
+            m.save(member_state(stack.loss, stack.optimizer, k) | collection.state(k))
+
+
+def _crossed(before: int, after: int, every: int) -> bool:
+    return every > 0 and after // every > before // every
+
+
+def _updates(stack: Stack, members: list[Member], n: int, device) -> tuple[Stack, list[Member]]:
+    """``n`` stacked SAC steps: ``(stack, members still training)``. A member whose loss is not
+    finite is finished ``diverged`` (its last checkpoint kept); its mates take the same step
+    in a stack without it, as they would have with it."""
+    for _ in range(n):
+        batches = []
+        for m in members:
+            with m.stream():  # the order SACLoss draws in: the batch, ε' (for a'), ε (for ã)
+                batch = m.buffer.sample().select(*_stored_keys(stack.loss.obs_keys))
+                batch["next", "noise"] = torch.empty(batch["action"].shape).normal_()
+                batch["noise"] = torch.empty(batch["action"].shape).normal_()
+                batches.append(batch)
+        batch = torch.stack(batches).to(device)
+        out = stack.loss(batch)
+        bad = ~torch.isfinite(sum(out[key] for key in LOSSES))
+        if bad.any():
+            for k in torch.nonzero(bad).flatten().tolist():
+                losses = {key: out[key][k].item() for key in LOSSES}
+                members[k].finish("diverged", str(DivergedError(f"non-finite SAC loss: {losses}")))
+            keep = [k for k in range(len(members)) if not bad[k]]
+            if not keep:
+                return stack, []
+            states = [member_state(stack.loss, stack.optimizer, k) for k in keep]
+            stack, members = Stack([members[k] for k in keep], stack.loss.obs_keys, states), [members[k] for k in keep]
+            out = stack.loss(batch[keep])
+        stack.step(out)
+        for m in members:
+            m.progress.updates += 1
+    for k, m in enumerate(members):
+        metrics = {f"train/{key}": out[key][k].item() for key in METRICS}
+        m.logger.log_metrics(metrics | {"train/updates": m.progress.updates}, m.progress.frames)
+    return stack, members
