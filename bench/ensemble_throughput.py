@@ -3,14 +3,13 @@
     python bench/ensemble_throughput.py [--sizes 1 4 16] [--nets mlp gn mlp64] [--updates 20] [--device cpu]
     python bench/ensemble_throughput.py --loop [--sizes 1 8 32] [--frames 1200] [--nets mlp mlp64 gn] [--precision bf16]
 
-Default: per-agent SAC updates/s of K lone agents (TorchRL ``SACLoss``, one after the other, as
-K processes would share the cores) vs one ensemble of K (lrprl.ensemble, stacked + vmap), fp32
-and bf16 autocast. ``--loop``: agent-frames/s of whole training runs (collect, store, UTD-1
+Default: per-agent SAC updates/s of K lone agents (each a stack of one, one after the other, as
+K processes would share the cores) vs one ensemble of K (lrprl.sac: the update step of the
+training loop over the stacked parameters), fp32 and bf16 autocast. ``--loop``: agent-frames/s of whole training runs (collect, store, UTD-1
 updates, evaluations off) of K seeds as today's joblib launcher runs them (2 single-agent
 processes, 1 thread each), against 2 processes of K/2-member ensembles (what a sweep on the
-local launcher does with ``ensemble.size=K/2``) and one K-member ensemble (all threads). K = 1 is
-one process either way: ``lrprl.sac.train`` (TorchRL SACLoss) against the ensemble of one that
-``lrprl-train`` runs, one thread each (and the ensemble of one with both threads).
+local launcher does with ``ensemble.size=K/2``) and one K-member ensemble (all threads); every
+side runs ``lrprl.sac.train``, the loop ``lrprl-train`` runs.
 
 Each timing includes what a training step does around the arithmetic: every member samples its
 batch from its own replay buffer in its own RNG stream. Blocks are interleaved and the median is
@@ -30,9 +29,11 @@ import torch
 from omegaconf import OmegaConf
 
 from lrprl.config import TrainConfig
-from lrprl.ensemble import Member, StackedSAC, _obs_keys, _updates, train_ensemble
-from lrprl.run import plain_config
-from lrprl.sac import Progress, build, train, update
+from lrprl.nets.builders import _obs_keys
+from lrprl.run import config_hash, plain_config
+from lrprl.sac import train
+from lrprl.sac.loop import Stack, _stored_keys, _updates
+from lrprl.sac.member import open_member
 
 
 def config(net: str, device: str, precision: str = "fp32") -> dict:
@@ -55,10 +56,10 @@ def _runs(args) -> None:
     cfg, seeds, root, together = args
     torch.set_num_threads(1)
     if together:
-        train_ensemble(OmegaConf.create(cfg), {s: Path(root) / f"seed{s}" for s in seeds})
+        train(OmegaConf.create(cfg), {s: Path(root) / f"seed{s}" for s in seeds})
     else:
         for seed in seeds:
-            train(OmegaConf.create(cfg | {"seed": seed}), Path(root) / f"seed{seed}")
+            train(OmegaConf.create(cfg), {seed: Path(root) / f"seed{seed}"})
 
 
 def loop(net: str, k: int, frames: int, device: str, precision: str = "fp32") -> dict[str, float]:
@@ -79,42 +80,31 @@ def loop(net: str, k: int, frames: int, device: str, precision: str = "fp32") ->
                 pool.map(_runs, jobs)
             rates[name] = k * frames / (time.perf_counter() - start)
         start = time.perf_counter()
-        train_ensemble(OmegaConf.create(ens), {s: Path(root) / f"one/seed{s}" for s in range(k)})
+        train(OmegaConf.create(ens), {s: Path(root) / f"one/seed{s}" for s in range(k)})
         rates["ensemble x1"] = k * frames / (time.perf_counter() - start)
     return rates
 
 
-def agents(cfg: dict, k: int, device) -> list:
+def members(cfg: dict, k: int, device, root: str) -> list:
+    """K runs as the loop opens them, their replay buffers filled with 1000 steps."""
+    keys = _stored_keys(_obs_keys(cfg["net"]["kind"]))
     out = []
     for seed in range(k):
-        torch.manual_seed(seed)
-        agent = build(cfg, device)
-        rollout = agent.env.rollout(1000, break_when_any_done=False)
-        drop = ["observation", ("next", "observation")] if cfg["net"]["kind"] == "gn" else []
-        agent.buffer.extend(rollout.exclude(*drop))
-        out.append(agent)
+        c = cfg | {"seed": seed}
+        (Path(root) / f"seed{seed}").mkdir(parents=True)
+        m = open_member(c, config_hash(c), Path(root) / f"seed{seed}", None, device, [], keys)
+        m.buffer.extend(m.env.rollout(1000, break_when_any_done=False).select(*keys))
+        out.append(m)
     return out
 
 
-class _Log:
-    def log_metrics(self, *_):
-        pass
-
-
-def lone(agents_, n: int, device) -> float:
+def rate(stack: Stack, group: list, n: int, device) -> float:
+    """Per-agent updates/s of the training loop's update step."""
     start = time.perf_counter()
-    for agent in agents_:
-        for _ in range(n):
-            update(agent.loss, agent.target, agent.optimizer, agent.buffer.sample().to(device))
-    return len(agents_) * n / (time.perf_counter() - start)
-
-
-def ensemble(stack: StackedSAC, members: list[Member], n: int, device) -> float:
-    start = time.perf_counter()
-    _updates(stack, members, n, device, final_k=1)
+    _updates(stack, group, n, device)
     if device.type == "cuda":
         torch.cuda.synchronize()
-    return len(members) * n / (time.perf_counter() - start)
+    return len(group) * n / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -147,21 +137,25 @@ def main() -> None:
     print(f"{'net':6} {'K':>3} {'lone/s':>8} {'fp32/s':>8} {'bf16/s':>8} {'fp32/lone':>9} {'bf16/lone':>9}")
     for net in args.nets:
         for k in args.sizes:
-            cfg = config(net, args.device)
-            group = agents(cfg, k, device)
-            members = [Member(cfg, "", None, {}, a, Progress(), None, None, [], logger=_Log()) for a in group]
-            stacks = {
-                prec: StackedSAC(group, config(net, args.device, prec)["sac"], _obs_keys(cfg), device)
-                for prec in ("fp32", "bf16")
-            }
-            times = {"lone": [], "fp32": [], "bf16": []}
-            lone(group[:1], 2, device)  # warm up
-            for stack in stacks.values():
-                ensemble(stack, members, 2, device)
-            for _ in range(args.repeats):
-                times["lone"].append(lone(group, args.updates, device))
-                for prec, stack in stacks.items():
-                    times[prec].append(ensemble(stack, members, args.updates, device))
+            with tempfile.TemporaryDirectory() as root:
+                cfg = config(net, args.device)
+                group = members(cfg, k, device, root)
+                keys = _obs_keys(cfg["net"]["kind"])
+                lone = [Stack([m], keys, [None]) for m in group]
+                stacks = {p: Stack(group, keys, [None] * k) for p in ("fp32", "bf16")}
+                stacks["bf16"].loss.precision = "bf16"
+                times = {"lone": [], "fp32": [], "bf16": []}
+                rate(lone[0], group[:1], 2, device)  # warm up
+                for stack in stacks.values():
+                    rate(stack, group, 2, device)
+                for _ in range(args.repeats):
+                    times["lone"].append(
+                        k / sum(1 / rate(s, [m], args.updates, device) for s, m in zip(lone, group))
+                    )
+                    for prec, stack in stacks.items():
+                        times[prec].append(rate(stack, group, args.updates, device))
+                for m in group:
+                    m.finish("done")
             med = {key: statistics.median(v) for key, v in times.items()}
             print(
                 f"{net:6} {k:>3} {med['lone']:>8.1f} {med['fp32']:>8.1f} {med['bf16']:>8.1f}"

@@ -1,13 +1,14 @@
-"""Throughput of the SAC update on Walker2d: TorchRL (lrprl.sac.update) vs plain PyTorch, same nets.
+"""Throughput of the SAC update on Walker2d: lrprl's (a stack of one, what ``lrprl-train`` runs
+for a lone run), TorchRL's ``SACLoss`` and a plain PyTorch update, same nets.
 
     python bench/train_throughput.py [--updates 30] [--repeats 3] [--sb3]
 
-Both updates use the same policy/Q modules, batch 256, Adam 3e-4, twin Q with Polyak targets and
+All three use the same policy/Q modules, batch 256, Adam 3e-4, twin Q with Polyak targets and
 automatic temperature; they are interleaved in blocks and the median block is reported. The plain
-update is what a hand-written SAC (CleanRL style) does, so ``torchrl/plain`` is the framework
+update is what a hand-written SAC (CleanRL style) does, so ``x/plain`` is the framework
 overhead. With ``--sb3`` (and stable-baselines3 importable, e.g. from ``make bench-sb3``) it also
-times env-steps/s with updates of lrprl's MLP-SAC training loop against SB3's SAC on the same
-budget, both the TorchRL-SACLoss trainer and the ensemble-of-one path ``lrprl-train`` takes.
+times env-steps/s with updates of ``lrprl-train``'s loop (MLP-SAC) against SB3's SAC on the same
+budget.
 """
 
 from __future__ import annotations
@@ -20,13 +21,15 @@ import time
 from pathlib import Path
 
 import torch
+from ensemble_throughput import members, rate
 from omegaconf import OmegaConf
+from torchrl.objectives import SACLoss, SoftUpdate
 
 from lrprl.config import NetKind, TrainConfig
-from lrprl.ensemble import train_ensemble
-from lrprl.envs.transforms import EDGES, GLOBALS, NODES
+from lrprl.nets.builders import _obs_keys
 from lrprl.run import plain_config
-from lrprl.sac import build, train, update
+from lrprl.sac import train
+from lrprl.sac.loop import Stack
 
 
 class PlainSAC:
@@ -88,45 +91,68 @@ def time_updates(fn, n):
     return n / (time.perf_counter() - start)
 
 
-def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float]:
+def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float, float]:
+    """Updates/s of lrprl's update step (K = 1), TorchRL's SACLoss and the plain update."""
     torch.manual_seed(0)
     config = plain_config(config_for(net))
-    agent = build(config, torch.device("cpu"))
-    env, actor, loss, target, optimizer, buffer = (
-        agent.env,
-        agent.actor,
-        agent.loss,
-        agent.target,
-        agent.optimizer,
-        agent.buffer,
+    with tempfile.TemporaryDirectory() as root:
+        (m,) = members(
+            config | {"sac": config["sac"] | {"buffer_size": 10_000}}, 1, torch.device("cpu"), root
+        )
+        keys = _obs_keys(net)
+        stack = Stack([m], keys, [None])
+        loss = SACLoss(m.actor, _qvalue(net, m), num_qvalue_nets=2, target_entropy="auto", delay_qvalue=True)
+        loss.make_value_estimator(gamma=0.99)
+        target, optimizer = SoftUpdate(loss, tau=0.005), torch.optim.Adam(loss.parameters(), lr=3e-4)
+        plain = PlainSAC(m.actor, _qvalue(net, m), keys, m.env.action_spec.shape[-1])
+        batches = [m.buffer.sample() for _ in range(8)]
+        i = [0]
+
+        def batch():
+            i[0] += 1
+            return batches[i[0] % 8]
+
+        def torchrl():
+            out = loss(batch())
+            optimizer.zero_grad()
+            (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+            optimizer.step()
+            target.step()
+
+        ours = lambda: rate(stack, [m], 1, torch.device("cpu"))  # noqa: E731
+        pt = lambda: plain.update(batch())  # noqa: E731
+        time_updates(ours, 5), time_updates(torchrl, 5), time_updates(pt, 5)  # warm-up
+        a, b, c = [], [], []
+        for _ in range(repeats):
+            a.append(time_updates(ours, updates))
+            b.append(time_updates(torchrl, updates))
+            c.append(time_updates(pt, updates))
+        m.finish("done")
+    return statistics.median(a), statistics.median(b), statistics.median(c)
+
+
+def _qvalue(net: str, m):
+    """A Q net of the run's shape, as a TorchRL ``TensorDictModule`` (SACLoss twins it)."""
+    from lrprl.nets.builders import build_qvalue
+
+    shape = m.config["net"]
+    return build_qvalue(
+        net, m.env.entity_graph, m.env.action_spec, tuple(shape["gn_hidden"]), tuple(shape["mlp_hidden"])
     )
-    buffer.extend(env.rollout(2000, break_when_any_done=False).reshape(-1))
-    keys = [EDGES, NODES, GLOBALS] if net == "gn" else ["observation"]
-    plain = PlainSAC(actor, loss.qvalue_network, keys, env.action_spec.shape[-1])
-    batches = [buffer.sample() for _ in range(8)]
-    rl = lambda i=[0]: update(loss, target, optimizer, batches[(i.__setitem__(0, i[0] + 1) or i[0]) % 8])  # noqa: E731
-    pt = lambda i=[0]: plain.update(batches[(i.__setitem__(0, i[0] + 1) or i[0]) % 8])  # noqa: E731
-    time_updates(rl, 5), time_updates(pt, 5)  # warm-up
-    a, b = [], []
-    for _ in range(repeats):
-        a.append(time_updates(rl, updates))
-        b.append(time_updates(pt, updates))
-    return statistics.median(a), statistics.median(b)
 
 
-def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float, float | None]:
-    """Env-steps/s with updates of one MLP-SAC run: ``lrprl.sac.train`` (TorchRL SACLoss), the
-    ensemble-of-one path ``lrprl-train`` takes, and SB3 (``None`` where it is not installed)."""
+def bench_env_steps(frames: int, random_frames: int) -> tuple[float, float | None]:
+    """Env-steps/s with updates of one MLP-SAC run: ``lrprl-train``'s loop, and SB3 (``None``
+    where it is not installed)."""
     cfg = config_for(
         "mlp", total_frames=frames, init_random_frames=random_frames, eval_every=0, checkpoint_every=0
     )
     cfg.sac.buffer_size = frames
     rates = []
-    for trainer in (lambda d: train(cfg, d), lambda d: train_ensemble(cfg, {0: Path(d)})):
-        with tempfile.TemporaryDirectory() as d:
-            start = time.perf_counter()
-            trainer(d)
-            rates.append(frames / (time.perf_counter() - start))
+    with tempfile.TemporaryDirectory() as d:
+        start = time.perf_counter()
+        train(cfg, {0: Path(d)})
+        rates.append(frames / (time.perf_counter() - start))
     try:
         import gymnasium as gym
         from stable_baselines3 import SAC
@@ -155,16 +181,18 @@ def main():
     parser.add_argument("--frames", type=int, default=3000)
     args = parser.parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch 256, Walker2d-v5")
-    print(f"{'net':<5}{'torchrl upd/s':>15}{'plain upd/s':>14}{'torchrl/plain':>15}{'overhead':>10}")
+    print(
+        f"{'net':<5}{'lrprl upd/s':>13}{'SACLoss upd/s':>15}{'plain upd/s':>13}{'lrprl/plain':>13}{'SACLoss/plain':>15}"
+    )
     for net in ("gn", "mlp"):
-        rl, pt = bench_update(net, args.updates, args.repeats)
-        print(f"{net:<5}{rl:>15.1f}{pt:>14.1f}{rl / pt:>15.2f}{pt / rl - 1:>10.0%}")
+        ours, rl, pt = bench_update(net, args.updates, args.repeats)
+        print(f"{net:<5}{ours:>13.1f}{rl:>15.1f}{pt:>13.1f}{ours / pt:>13.2f}{rl / pt:>15.2f}")
     if args.sb3:
-        lone, one, sb3 = bench_env_steps(args.frames, args.frames // 3)
+        one, sb3 = bench_env_steps(args.frames, args.frames // 3)
         print(f"MLP-SAC env-steps/s with updates ({args.frames} frames, {args.frames // 3} random):")
-        print(f"  lrprl.sac.train (TorchRL SACLoss) {lone:.1f}, lrprl-train (ensemble of one) {one:.1f}")
+        print(f"  lrprl-train {one:.1f}")
         if sb3:
-            print(f"  SB3 {sb3:.1f}; SACLoss/SB3 {lone / sb3:.2f}, ensemble-of-one/SB3 {one / sb3:.2f}")
+            print(f"  SB3 {sb3:.1f}; lrprl-train/SB3 {one / sb3:.2f}")
         else:
             print("  SB3 not installed (make bench-sb3)")
 

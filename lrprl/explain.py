@@ -50,7 +50,9 @@ def load_policy(run_dir: Path, device="cpu"):
     env.close()
     saved = checkpoint.load_state(ckpt)
     if "actor" not in saved:
-        raise checkpoint.CheckpointError(f"checkpoint {ckpt} was written by lrprl 0.1 (another layout); retrain the run")
+        raise checkpoint.CheckpointError(
+            f"checkpoint {ckpt} was written by lrprl 0.1 (another layout); retrain the run"
+        )
     actor.load_state_dict(saved["actor"])
     return actor.to(device), config, int(ckpt.name)
 

@@ -8,12 +8,14 @@ import sys
 import pytest
 import torch
 from helpers import TINY, config, train_run
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from lrprl import checkpoint, run
 from lrprl.analysis import adaptation
 from lrprl.explain import during_training
 from lrprl.mcap_log import read_log
-from lrprl.sac import Agent, _start_from, build, train
+from lrprl.sac import train
+from lrprl.sac.member import _adapt_from
 
 BIN = os.path.dirname(sys.executable)
 
@@ -33,25 +35,24 @@ def sources(tmp_path_factory):
 def test_an_adapting_run_starts_from_the_source_and_records_it(sources, tmp_path):
     source = sources / "fetch_reach/mlp/standard/seed0"
     cfg = config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}")
-    agent: Agent = build(run.plain_config(cfg), torch.device("cpu"))
-    _start_from(agent, source, "empty")
-    saved = checkpoint.load_state(checkpoint.latest(source / "checkpoints"))["loss"]
-    for key, value in agent.loss.state_dict().items():
-        assert torch.equal(value, saved[key]), key
-    assert len(agent.buffer) == 0
-    _start_from(agent, source, "keep")
-    assert len(agent.buffer) == 400
+    saved = checkpoint.load_state(checkpoint.latest(source / "checkpoints"))
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=8)
+    start = _adapt_from(source, buffer, "empty")  # networks and temperature, not the optimiser
+    assert start.keys() == {"sac"} and start["sac"].keys() == saved["sac"].keys()
+    assert all(torch.equal(v, saved["sac"][k]) for k, v in start["sac"].items()) and len(buffer) == 0
+    _adapt_from(source, buffer, "keep")
+    assert len(buffer) == 400
 
     seen = {}
 
-    def at_the_fault(frames, states, agent, writer):  # runs right after the frame-0 evaluation
+    def at_the_fault(frames, states, actor, graph, writer):  # runs right after the frame-0 evaluation
         if frames == 0:
-            seen.update({k: v.clone() for k, v in agent.loss.state_dict().items()})
+            seen.update({k: v.clone() for k, v in actor.state_dict().items()})
 
     result = train_run(cfg, tmp_path / "adapted", on_eval=[at_the_fault])
-    assert seen.keys() == saved.keys()
+    assert seen.keys() == saved["actor"].keys()
     for key, value in seen.items():  # the broken robot was evaluated with the old policy, unchanged
-        assert torch.equal(value, saved[key]), key
+        assert torch.equal(value, saved["actor"][key]), key
     src = run.read_result(source)
     assert (
         result["init_from"]["run_dir"] == str(source)
@@ -168,10 +169,8 @@ def test_recovery_substitution_and_fault_faithfulness_on_fixed_numbers():
 
 
 def test_an_ensemble_of_adapting_runs_starts_each_member_from_its_own_source(sources, tmp_path):
-    from lrprl.ensemble import train_ensemble
-
     cfg = config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}")
-    out = train_ensemble(cfg, {s: tmp_path / f"seed{s}" for s in (0, 1)})
+    out = train(cfg, {s: tmp_path / f"seed{s}" for s in (0, 1)})
     alone = train_run(
         config("env=fetch_reach", "net=mlp", "setting=block:elbow_flex", f"init_from={sources}", "seed=1"),
         tmp_path / "alone",

@@ -7,63 +7,19 @@ import sys
 
 import pytest
 import torch
-from helpers import TINY, config
+from helpers import TINY, config, train_run
 
 from lrprl import run
 from lrprl.config import member_configs, seed_starts, setting_packs
-from lrprl.ensemble import (
-    BatchedCollection,
-    LoneCollectors,
-    StackedSAC,
-    _CannotBatch,
-    _obs_keys,
-    train_ensemble,
-)
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
 from lrprl.mcap_log import read_log
-from lrprl.sac import build, train, update
+from lrprl.sac import train
+from lrprl.sac.loss import StackedSACLoss
 from lrprl.setting import Setting, all_settings
 
 SHORT = ["env=walker2d", "budget.total_frames=500", "budget.eval_every=250", "budget.checkpoint_every=250"]
 BIN = os.path.dirname(sys.executable)
-
-
-def filled_agent(cfg: dict, seed: int):
-    torch.manual_seed(seed)
-    agent = build(cfg, torch.device("cpu"))
-    drop = ["observation", ("next", "observation")] if cfg["net"]["kind"] == "gn" else []
-    agent.buffer.extend(agent.env.rollout(300, break_when_any_done=False).exclude(*drop))
-    return agent
-
-
-@pytest.mark.parametrize("net", ["mlp", "gn"])
-def test_the_stacked_update_is_torchrls_sacloss(net):
-    """Same batch and same draws: the batched losses equal SACLoss's, and after 3 steps every
-    parameter, target and Adam moment equals the lone update's."""
-    cfg = run.plain_config(config("env=walker2d", f"net={net}"))
-    lone, other = filled_agent(cfg, 0), filled_agent(cfg, 1)
-    stack = StackedSAC([filled_agent(cfg, 0), other], cfg["sac"], _obs_keys(cfg), torch.device("cpu"))
-    for step in range(3):
-        torch.manual_seed(100 + step)
-        batch = lone.buffer.sample()
-        state = torch.get_rng_state()
-        ref = update(lone.loss, lone.target, lone.optimizer, batch.clone())
-        torch.set_rng_state(state)
-        draws = [torch.empty(batch["action"].shape).normal_() for _ in range(2)]
-        noise = [torch.stack([d, torch.randn_like(d)]) for d in draws]  # member 1: other draws
-        out = stack.losses(torch.stack([batch, other.buffer.sample()]), *noise)
-        for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
-            assert out[key][0].item() == pytest.approx(ref[key].item(), rel=1e-6, abs=1e-6), key
-        stack.step(out)
-    stack.export(0, other)  # member 0's state, written into an agent
-    for a, b in zip(lone.loss.state_dict().values(), other.loss.state_dict().values()):
-        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
-    for a, b in zip(
-        lone.optimizer.state_dict()["state"].values(), other.optimizer.state_dict()["state"].values()
-    ):
-        for key in ("exp_avg", "exp_avg_sq"):
-            torch.testing.assert_close(a[key], b[key], rtol=1e-4, atol=1e-8)
 
 
 def curve(result):
@@ -80,13 +36,13 @@ def train_losses(run_dir):
 @pytest.fixture(scope="module")
 def ensemble_of_three(tmp_path_factory):
     root = tmp_path_factory.mktemp("ensemble")
-    results = train_ensemble(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
+    results = train(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
     return root, results
 
 
 def test_a_member_trains_as_it_would_alone(ensemble_of_three, tmp_path):
     root, results = ensemble_of_three
-    alone = train(config("net=mlp", *SHORT, "seed=1"), tmp_path / "alone")
+    alone = train_run(config("net=mlp", *SHORT, "seed=1"), tmp_path / "alone")
     assert all(r["status"] == "done" for r in results.values())
     assert results[1]["config_hash"] == alone["config_hash"]  # the same run, wherever it trained
     assert [f for f, _ in curve(results[1])] == [f for f, _ in curve(alone)] == [250, 500]
@@ -105,27 +61,27 @@ def test_a_member_trains_as_it_would_alone(ensemble_of_three, tmp_path):
 def test_done_members_are_not_retrained_and_a_killed_ensemble_resumes_exactly(ensemble_of_three, tmp_path):
     root, results = ensemble_of_three
     done = {p: p.stat().st_mtime_ns for p in root.rglob("run.mcap")}
-    again = train_ensemble(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
+    again = train(config("net=mlp", *SHORT), {s: root / f"seed{s}" for s in (0, 1, 2)})
     assert {p: p.stat().st_mtime_ns for p in root.rglob("run.mcap")} == done
     assert {s: curve(r) for s, r in again.items()} == {s: curve(r) for s, r in results.items()}
 
     class Killed(Exception):
         pass
 
-    def kill_after_the_first_checkpoint(frames, states, agent, writer):
+    def kill_after_the_first_checkpoint(frames, states, actor, graph, writer):
         if frames == 300:  # checkpoint at 250 already written
             raise Killed
 
     dirs = {s: tmp_path / f"seed{s}" for s in (0, 1, 2)}
     with pytest.raises(Killed):
-        train_ensemble(
+        train(
             config("net=mlp", *SHORT, "budget.eval_every=150"),
             dirs,
             on_eval_of=lambda c: [kill_after_the_first_checkpoint],
         )
     assert json.loads((dirs[0] / "result.json").read_text())["status"] == "failed"
-    resumed = train_ensemble(config("net=mlp", *SHORT, "budget.eval_every=150"), dirs)
-    straight = train_ensemble(
+    resumed = train(config("net=mlp", *SHORT, "budget.eval_every=150"), dirs)
+    straight = train(
         config("net=mlp", *SHORT, "budget.eval_every=150"),
         {s: tmp_path / "straight" / f"seed{s}" for s in (0, 1, 2)},
     )
@@ -135,17 +91,25 @@ def test_done_members_are_not_retrained_and_a_killed_ensemble_resumes_exactly(en
         assert read_log(dirs[seed] / "run.mcap").topic("/resume")
 
 
-def test_a_diverging_member_is_frozen_and_the_others_go_on(ensemble_of_three, tmp_path):
+def test_a_diverging_member_is_frozen_and_the_others_go_on(ensemble_of_three, tmp_path, monkeypatch):
     root, results = ensemble_of_three
+    forward, poisoned = StackedSACLoss.forward, []
 
     def on_eval_of(config):
-        def poison(frames, states, agent, writer):  # seed 2's buffer turns NaN after its first eval
+        def poison(frames, states, actor, graph, writer):  # seed 2's loss turns NaN after its first eval
             if config["seed"] == 2 and frames == 250:
-                agent.buffer.storage._storage.get(("next", "reward")).fill_(float("nan"))
+                poisoned.append(frames)
 
         return [poison]
 
-    out = train_ensemble(config("net=mlp", *SHORT), {s: tmp_path / f"seed{s}" for s in (0, 1, 2)}, on_eval_of)
+    def nan_for_seed_2(self, td):
+        out = forward(self, td)
+        if poisoned and self.size == 3:
+            out["loss_qvalue"][2] = float("nan")
+        return out
+
+    monkeypatch.setattr(StackedSACLoss, "forward", nan_for_seed_2)
+    out = train(config("net=mlp", *SHORT), {s: tmp_path / f"seed{s}" for s in (0, 1, 2)}, on_eval_of)
     assert out[2]["status"] == "diverged" and "non-finite" in out[2]["error"]
     assert out[2]["frames"] == 300 and curve(out[2]) == curve(results[2])[:1]
     for seed in (0, 1):  # its mates finish exactly as they did without it
@@ -153,19 +117,28 @@ def test_a_diverging_member_is_frozen_and_the_others_go_on(ensemble_of_three, tm
     assert json.loads((tmp_path / "seed2" / "result.json").read_text())["status"] == "diverged"
 
 
-def test_bf16_autocast_stays_close_to_fp32():
-    cfg = run.plain_config(config("env=walker2d", "net=gn"))
-    agent = filled_agent(cfg, 0)
-    stacks = {
-        p: StackedSAC([agent], cfg["sac"] | {"precision": p}, _obs_keys(cfg), torch.device("cpu"))
-        for p in ("fp32", "bf16")
-    }
-    batch = torch.stack([agent.buffer.sample()])
-    noise = [torch.randn(batch["action"].shape) for _ in range(2)]
-    out = {p: s.losses(batch, *noise) for p, s in stacks.items()}
-    for key in ("loss_actor", "loss_qvalue"):
-        assert out["bf16"][key].item() != out["fp32"][key].item()  # it did compute in bf16
-        assert out["bf16"][key].item() == pytest.approx(out["fp32"][key].item(), rel=0.05, abs=0.05)
+def test_callbacks_see_the_member_as_it_would_be_alone(ensemble_of_three, tmp_path):
+    """An evaluation callback gets the member's own policy, freshly trained, in an ensemble as alone."""
+    seen = {}
+
+    def on_eval_of(config):
+        def record(frames, states, actor, graph, writer):
+            seen[(config["seed"], frames, len(seen_sizes))] = {
+                k: v.clone() for k, v in actor.state_dict().items()
+            }
+
+        return [record]
+
+    seen_sizes = []
+    train(config("net=mlp", *SHORT), {s: tmp_path / f"three/seed{s}" for s in (0, 1, 2)}, on_eval_of)
+    seen_sizes.append(1)
+    train(config("net=mlp", *SHORT, "seed=1"), {1: tmp_path / "alone"}, on_eval_of)
+    for frames in (250, 500):
+        mine, alone = seen[(1, frames, 0)], seen[(1, frames, 1)]
+        assert mine.keys() == alone.keys()
+        for key in mine:
+            torch.testing.assert_close(mine[key], alone[key], rtol=1e-4, atol=1e-5)
+    assert not torch.equal(next(iter(seen[(1, 250, 0)].values())), next(iter(seen[(1, 500, 0)].values())))
 
 
 @pytest.mark.fast
@@ -239,21 +212,11 @@ def test_a_job_of_a_pack_trains_every_setting_for_every_seed():
         member_configs(job | {"setting": "block:foot"})
 
 
-@pytest.mark.parametrize("collection", ["batched", "lone collectors"])
-def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path, monkeypatch, collection):
-    """Through one batched env (the default), and through a collector per member (the fallback,
-    e.g. for checkpoints without an env snapshot)."""
-
-    def refuse(*_):
-        if collection == "batched":
-            raise AssertionError("the members should step one batched env")
-        raise _CannotBatch("testing the fallback")
-
-    monkeypatch.setattr(LoneCollectors if collection == "batched" else BatchedCollection, "__init__", refuse)
+def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path):
     cfg = config("net=mlp", *SHORT)
     dirs = {("standard", 1): tmp_path / "standard/seed1", ("block:foot", 1): tmp_path / "block/seed1"}
-    packed = train_ensemble(cfg, dirs)
-    alone = train(config("net=mlp", *SHORT, "seed=1", "setting=block:foot"), tmp_path / "alone")
+    packed = train(cfg, dirs)
+    alone = train_run(config("net=mlp", *SHORT, "seed=1", "setting=block:foot"), tmp_path / "alone")
     mine = packed[("block:foot", 1)]
     assert mine["status"] == "done" and mine["config_hash"] == alone["config_hash"]
     assert [r for _, r in curve(mine)] == pytest.approx([r for _, r in curve(alone)], rel=1e-5)
@@ -264,5 +227,5 @@ def test_settings_of_one_shape_train_together_each_as_it_would_alone(tmp_path, m
 def test_settings_of_different_shapes_are_refused_before_anything_is_written(tmp_path):
     dirs = {("standard", 0): tmp_path / "a", ("occlude:torso", 0): tmp_path / "b"}
     with pytest.raises(ValueError, match=r"mixes network shapes \(standard \| occlude:torso\)"):
-        train_ensemble(config("net=mlp", *SHORT), dirs)
+        train(config("net=mlp", *SHORT), dirs)
     assert not any(tmp_path.iterdir())

@@ -15,7 +15,6 @@ from lrprl.explain import during_training, find_runs, load_policy
 from lrprl.mcap_log import read_log
 from lrprl.run import plain_config
 
-
 EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 
 

@@ -12,7 +12,6 @@ from helpers import config, train_run
 
 from lrprl.mcap_log import McapWriter, read_log
 
-
 INSPECT = os.path.join(os.path.dirname(sys.executable), "lrprl-inspect")
 
 

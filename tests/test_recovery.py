@@ -13,7 +13,6 @@ from helpers import config, train_cli, train_run
 from lrprl import checkpoint, run
 from lrprl.mcap_log import read_log
 
-
 KILLS = [
     # (robot, frame of the last checkpoint before the kill, prune done?)
     ("fetch_reach", 200, True),  # in the random phase (init_random_frames 500)

@@ -13,7 +13,6 @@ from lrprl.mcap_log import read_log
 from lrprl.sac import train
 
 
-
 @pytest.mark.parametrize("env", ["walker2d", "fetch_reach"])
 def test_a_short_gn_run_writes_all_files(tmp_path, env):
     result = train_run(config(f"env={env}", "net=gn"), tmp_path)

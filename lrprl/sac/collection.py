@@ -57,7 +57,9 @@ class BatchedCollection:
     def __init__(self, members, loss, device, states):
         config = members[0].config
         budget, frames = config["budget"], members[0].progress.frames
-        self.env = batch_envs([m.env for m in members], [env_kwargs(m.config) for m in members], device=device)
+        self.env = batch_envs(
+            [m.env for m in members], [env_kwargs(m.config) for m in members], device=device
+        )
         for m in members:
             m.env.set_seed(m.config["seed"] + frames)  # a fresh start's episodes follow the frame count
         self.members, self.policy = members, StackedPolicy(members, loss)

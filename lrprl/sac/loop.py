@@ -82,7 +82,14 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
                 todo.append((key, config, chash, run_dir, source))
         for key, config, chash, run_dir, source in todo:  # one that cannot start fails alone
             try:
-                members.append((key, open_member(config, chash, run_dir, source, device, on_eval_of(config), _stored_keys(keys))))
+                members.append(
+                    (
+                        key,
+                        open_member(
+                            config, chash, run_dir, source, device, on_eval_of(config), _stored_keys(keys)
+                        ),
+                    )
+                )
             except Exception as e:
                 errors.append(e)
                 results[key] = run.read_result(run_dir)
@@ -154,10 +161,17 @@ def _train_together(members: list[Member], keys, device) -> None:
             return
         states = [m.saved for m in active]
         stack = Stack(active, keys, states)
-        collection = BatchedCollection(active, stack.loss, device, [s if s and "env" in s else None for s in states])
+        collection = BatchedCollection(
+            active, stack.loss, device, [s if s and "env" in s else None for s in states]
+        )
         if active[0].progress.frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
             _evaluate(active, stack)  # the trained policy, unchanged, on the broken robot
-        bar = tqdm(total=budget["total_frames"], initial=active[0].progress.frames, disable=not config["progress"], unit="frame")
+        bar = tqdm(
+            total=budget["total_frames"],
+            initial=active[0].progress.frames,
+            disable=not config["progress"],
+            unit="frame",
+        )
         clock = [time.perf_counter(), active[0].progress.frames]
         while active:
             before = active[0].progress.frames
@@ -240,7 +254,10 @@ def _updates(stack: Stack, members: list[Member], n: int, device) -> tuple[Stack
             if not keep:
                 return stack, []
             states = [member_state(stack.loss, stack.optimizer, k) for k in keep]
-            stack, members = Stack([members[k] for k in keep], stack.loss.obs_keys, states), [members[k] for k in keep]
+            stack, members = (
+                Stack([members[k] for k in keep], stack.loss.obs_keys, states),
+                [members[k] for k in keep],
+            )
             out = stack.loss(batch[keep])
         stack.step(out)
         for m in members:

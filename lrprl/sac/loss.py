@@ -136,7 +136,9 @@ class StackedSACLoss(LossModule):
         obs_next = [t.get(("next", *k)) for k in self.obs_keys]
         alpha = self.log_alpha.detach().exp()[:, None]
         with torch.no_grad():
-            a_next, logp_next = self.sample(*self.policy(self.actor_network_params, obs_next), t.get(("next", keys.noise)))
+            a_next, logp_next = self.sample(
+                *self.policy(self.actor_network_params, obs_next), t.get(("next", keys.noise))
+            )
             q_next = self.twin_q(self.target_qvalue_network_params, obs_next, a_next)
             next_value = (q_next - (alpha * logp_next)[:, None]).min(1).values
             reward = t.get(("next", keys.reward)).squeeze(-1)

@@ -72,7 +72,9 @@ class Member:
         done = batch["next", "done"].squeeze(-1)
         for ret, length in zip(batch["next", "episode_reward"][done], batch["next", "step_count"][done]):
             self.progress.episodes += 1
-            self.logger.log_metrics({"episode/return": ret.item(), "episode/length": int(length)}, self.progress.frames)
+            self.logger.log_metrics(
+                {"episode/return": ret.item(), "episode/length": int(length)}, self.progress.frames
+            )
 
     @torch.no_grad()
     def evaluate(self) -> dict:
@@ -83,7 +85,10 @@ class Member:
         self.eval_env.set_seed(self.config["seed"] + EVAL_SEED_OFFSET + frames)
         states = rollout_states(self.eval_env, self.actor, episodes)
         done = states["next", "done"].squeeze(-1)
-        metrics = {"return": states["next", "episode_reward"][done].mean().item(), "length": states.shape[0] / episodes}
+        metrics = {
+            "return": states["next", "episode_reward"][done].mean().item(),
+            "length": states.shape[0] / episodes,
+        }
         if ("next", "is_success") in states.keys(True):
             metrics["success"] = states["next", "is_success"][done].float().mean().item()
         self.logger.log_metrics({f"eval/{k}": v for k, v in metrics.items()}, frames)
@@ -127,11 +132,19 @@ def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval
         kwargs = env_kwargs(config)
         env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
         net = config["net"]
-        build = (net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"]))
+        build = (
+            net["kind"],
+            env.entity_graph,
+            env.action_spec,
+            tuple(net["gn_hidden"]),
+            tuple(net["mlp_hidden"]),
+        )
         actor, q1 = build_actor_critic(*build)
         q2 = build_actor_critic(*build)[1]
         sac = config["sac"]
-        buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(sac["buffer_size"], device=device), batch_size=sac["batch_size"])
+        buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(sac["buffer_size"], device=device), batch_size=sac["batch_size"]
+        )
         progress, saved, skipped = _restore(run_dir, buffer)
         if saved is None and source is not None:
             saved = _adapt_from(source[0], buffer, config["init_buffer"])
@@ -141,7 +154,22 @@ def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval
         write_result(run_dir, result)
         raise
     qvalues = (q1.to(device).module, q2.to(device).module)
-    member = Member(config, chash, run_dir, result, env, eval_env, actor.to(device), qvalues, buffer, progress, saved, writer, on_eval, MCAPLogger(writer))
+    member = Member(
+        config,
+        chash,
+        run_dir,
+        result,
+        env,
+        eval_env,
+        actor.to(device),
+        qvalues,
+        buffer,
+        progress,
+        saved,
+        writer,
+        on_eval,
+        MCAPLogger(writer),
+    )
     if device.type == "cuda":
         member.cuda_rng = (device, torch.cuda.get_rng_state(device))
     return member

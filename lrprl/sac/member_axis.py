@@ -21,7 +21,9 @@ from torch import nn
 from torch.func import functional_call
 
 
-def stack_parameters(nets: Sequence[nn.Module] | Sequence[Sequence[nn.Module]], trainable=True) -> TensorDictParams:
+def stack_parameters(
+    nets: Sequence[nn.Module] | Sequence[Sequence[nn.Module]], trainable=True
+) -> TensorDictParams:
     """The parameters and buffers of ``nets`` stacked ``[K, …]`` (or ``[K, 2, …]`` for K pairs),
     copied: training the stack leaves the modules as they were. ``trainable=False``: every
     tensor a buffer (target networks)."""

@@ -16,7 +16,11 @@ def member_state(loss, optimizer: torch.optim.Optimizer, k: int) -> dict:
     """Member ``k``'s networks, temperature and Adam moments: ``{"sac": …, "optimizer": …}``."""
     sac = {key: t[k].clone() for key, t in loss.state_dict().items()}
     moments = {
-        i: {"step": s["step"].clone(), "exp_avg": s["exp_avg"][k].clone(), "exp_avg_sq": s["exp_avg_sq"][k].clone()}
+        i: {
+            "step": s["step"].clone(),
+            "exp_avg": s["exp_avg"][k].clone(),
+            "exp_avg_sq": s["exp_avg_sq"][k].clone(),
+        }
         for i, s in optimizer.state_dict()["state"].items()
     }
     return {"sac": sac, "optimizer": moments}

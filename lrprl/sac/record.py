@@ -71,7 +71,10 @@ def write_result(run_dir: Path, result: dict) -> None:
         run.write_result(run_dir, result)
     except OSError as e:
         (run_dir / (run.RESULT + ".tmp")).unlink(missing_ok=True)
-        print(f"lrprl: could not write {run_dir / run.RESULT} ({e}); status was {result['status']}", file=sys.stderr)
+        print(
+            f"lrprl: could not write {run_dir / run.RESULT} ({e}); status was {result['status']}",
+            file=sys.stderr,
+        )
 
 
 def open_log(run_dir: Path, config: dict, chash: str, frames: int, skipped, init_from=None) -> McapWriter:
@@ -85,7 +88,10 @@ def open_log(run_dir: Path, config: dict, chash: str, frames: int, skipped, init
         return McapWriter(path, metadata)
     writer, old = rewrite_log(path, keep=lambda _, m: m.get("frame", 0) <= frames, metadata=metadata)
     kept = sum(1 for m in old.messages if m[2].get("frame", 0) <= frames)
-    writer.log("/resume", {"frame": frames, "previous_log": old.error or "complete", "dropped": len(old.messages) - kept})
+    writer.log(
+        "/resume",
+        {"frame": frames, "previous_log": old.error or "complete", "dropped": len(old.messages) - kept},
+    )
     if skipped:
         writer.log("/resume", {"frame": frames, "skipped_checkpoints": skipped})
     writer.flush()
