@@ -29,7 +29,8 @@ class CheckpointError(RuntimeError):
 def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer, config_hash: str | None = None) -> Path:
     """Write a checkpoint atomically (module docstring); ``latest.json`` records ``config_hash``.
 
-    A write that fails (a full disk) removes its temporary folder and raises
+    A write that fails (a full disk: ``OSError`` from Python, ``RuntimeError`` from
+    ``torch.save``'s writer) removes its temporary folder and raises
     :class:`CheckpointError` naming the previous checkpoint, which stays intact."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     tmp = ckpt_dir / f".tmp-{frames}"
@@ -38,11 +39,12 @@ def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer, config_hash: s
         tmp.mkdir()
         torch.save(state, tmp / "state.pt")
         _save_buffer(replay_buffer, tmp / "replay.pt")
-    except OSError as e:
+    except (OSError, RuntimeError) as e:  # torch.save reports a full disk as a RuntimeError
         shutil.rmtree(tmp, ignore_errors=True)
         previous = latest(ckpt_dir)
+        why = getattr(e, "strerror", None) or str(e).splitlines()[0]
         raise CheckpointError(
-            f"could not write the checkpoint at frame {frames} ({e.strerror or e}); temporary files removed, "
+            f"could not write the checkpoint at frame {frames} ({why}); temporary files removed, "
             f"the last good checkpoint is {previous or 'none'}"
         ) from e
     final = ckpt_dir / f"{frames:012d}"

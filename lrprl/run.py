@@ -22,12 +22,13 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import socket
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from lrprl.setting import of_config
+from lrprl.setting import Setting, of_config
 
 RESULT = "result.json"
 LOG = "run.mcap"
@@ -183,21 +184,32 @@ def launched_config(run_dir) -> dict:
 
 
 def mismatch(run_dir, result: dict) -> str | None:
-    """Why ``result`` does not belong in ``run_dir`` (None if it does): its config hash must be
-    its config's, and it must be the config Hydra launched there (``.hydra/config.yaml``)."""
+    """Why ``result`` does not belong in ``run_dir`` (None if it does), judged by the run's own
+    files: its config hash must be its config's and its checkpoints', and a directory of the
+    layout (``…/<setting tag>/seed<k>``) must be that config's seed and setting. (Not by
+    ``.hydra/``: a launch refused for another config has rewritten it, the run is intact.)"""
     config = result.get("config") or {}
-    if result.get("config_hash") not in (None, config_hash(config)):
+    chash = result.get("config_hash")
+    if chash not in (None, config_hash(config)):
         return "result.json's config hash does not match its config"
-    if (Path(run_dir) / ".hydra" / "config.yaml").is_file():
-        try:
-            hydra_config = launched_config(run_dir)
-        except Exception as e:  # a damaged file: yaml's or OmegaConf's error
-            return f"unreadable .hydra/config.yaml ({e})"
-        keys = ("seed", "setting", "ablation", "env", "net", "budget", "sac")
-        differ = [k for k in keys if k in hydra_config and hydra_config[k] != config.get(k)]
-        if differ:
-            return f"the job launched here ({', '.join(differ)} differ) is not the run in result.json: a conflicting run"
+    if checkpoint_hash(run_dir) not in (None, chash):
+        return "result.json and the checkpoints beside it are of different configs"
+    run_dir = Path(run_dir)
+    seed = re.fullmatch(r"seed(\d+)", run_dir.name)
+    if seed and int(seed.group(1)) != config.get("seed"):
+        return f"result.json is seed {config.get('seed')}'s, in a directory of seed {seed.group(1)}"
+    tag = of_config(config).tag if config else None
+    if seed and tag and _is_tag(run_dir.parent.name) and run_dir.parent.name != tag:
+        return f"result.json is the run of setting {tag}, in a directory of {run_dir.parent.name}"
     return None
+
+
+def _is_tag(name: str) -> bool:
+    try:
+        Setting.from_tag(name)
+    except (ValueError, KeyError, IndexError):
+        return False
+    return True
 
 
 def source_run(config: dict) -> tuple[Path, dict]:

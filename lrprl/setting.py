@@ -178,7 +178,7 @@ def all_settings(graph, mode: str = "lock") -> list[Setting]:
 
 def packs(graph, net: str, mode: str = "lock") -> list[list[Setting]]:
     """:func:`all_settings` grouped so that every group's networks have one shape, the condition
-    for training them as one ensemble (:mod:`lrprl.ensemble` stacks their parameters).
+    for training them as one ensemble (:mod:`lrprl.sac` stacks their parameters).
 
     MLP: settings whose flat observation keeps the same number of dims (standard with every
     blocking; the occlusions by how many dims they remove). GN: standard with every blocking (one

@@ -229,3 +229,39 @@ def test_settings_of_different_shapes_are_refused_before_anything_is_written(tmp
     with pytest.raises(ValueError, match=r"mixes network shapes \(standard \| occlude:torso\)"):
         train(config("net=mlp", *SHORT), dirs)
     assert not any(tmp_path.iterdir())
+
+
+def cli(*args, timeout=600):
+    flags = [a for a in args if a == "-m"]  # Hydra's flags before the overrides
+    cmd = [os.path.join(BIN, "lrprl-train"), *flags, *TINY, "net=mlp", *(a for a in args if a != "-m")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+def test_an_ensemble_with_a_run_dir_of_the_users_own_lays_its_members_below_it(tmp_path):
+    mine = tmp_path / "curves" / "mlp"
+    cli("ensemble.size=2", f"hydra.run.dir={mine}")
+    assert sorted(str(p.parent.relative_to(tmp_path)) for p in tmp_path.rglob("result.json")) == [
+        "curves/mlp/standard/seed0",
+        "curves/mlp/standard/seed1",
+    ]
+
+
+def test_a_packed_run_and_its_lone_twin_are_one_run_whichever_trains_first(tmp_path):
+    pack = ["-m", "ensemble.settings=[standard,block:wrist_roll]", "setting=${ensemble.settings.0}"]
+    lone = ["setting=block:wrist_roll"]
+    twin = "fetch_reach/mlp/block-lock-wrist_roll/seed0"
+    cli(*pack, f"hydra.sweep.dir={tmp_path / 'a'}")
+    log = tmp_path / "a" / twin / "run.mcap"
+    mtime, first = log.stat().st_mtime_ns, json.loads((log.parent / "result.json").read_text())
+    cli(*lone, f"hydra.run.dir={tmp_path / 'a' / twin}")
+    assert log.stat().st_mtime_ns == mtime  # found done, not retrained
+    cli(*lone, f"hydra.run.dir={tmp_path / 'b' / twin}")
+    log_b = tmp_path / "b" / twin / "run.mcap"
+    mtime_b = log_b.stat().st_mtime_ns
+    cli(*pack, f"hydra.sweep.dir={tmp_path / 'b'}")
+    assert log_b.stat().st_mtime_ns == mtime_b
+    second = json.loads((log_b.parent / "result.json").read_text())
+    assert second["config_hash"] == first["config_hash"] and curve(second) == curve(first)  # bit for bit
+    assert (tmp_path / "b/fetch_reach/mlp/standard/seed0/result.json").is_file()

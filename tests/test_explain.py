@@ -8,12 +8,12 @@ import sys
 import numpy as np
 import pytest
 import torch
-from helpers import config, train_run
+from helpers import config
 
 from lrprl import checkpoint
 from lrprl.explain import during_training, find_runs, load_policy
 from lrprl.mcap_log import read_log
-from lrprl.run import plain_config
+from lrprl.sac import train
 
 EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 
@@ -21,9 +21,8 @@ EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
-    for seed in (0, 1):
-        cfg = config("env=fetch_reach", "net=gn", f"seed={seed}", "explain_during_training=true")
-        train_run(cfg, root / f"seed{seed}", on_eval=during_training(plain_config(cfg)))
+    cfg = config("env=fetch_reach", "net=gn", "explain_during_training=true")  # seeds 0 and 1 as one ensemble
+    train(cfg, {seed: root / f"seed{seed}" for seed in (0, 1)}, on_eval_of=during_training)
     (root / "broken").mkdir()
     (root / "broken" / "result.json").write_text(json.dumps({"status": "failed"}))
     return root
@@ -73,3 +72,14 @@ def test_explain_rejects_a_path_that_is_not_there(tmp_path):
         find_runs([tmp_path / "nope"])
     proc = subprocess.run([EXPLAIN, "runs=[]"], capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "needs runs" in proc.stdout + proc.stderr
+
+
+def test_an_out_dir_that_cannot_be_written_stops_explain_before_any_run_log_is_touched(sweep, tmp_path):
+    (tmp_path / "afile").write_text("a file, not a directory")
+    before = {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")}
+    proc = subprocess.run(
+        [EXPLAIN, f"runs=[{sweep}]", "episodes=1", f"out={tmp_path}/afile/explained"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 1 and "afile is a file, not a directory" in proc.stderr.strip().splitlines()[-1]
+    assert {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")} == before

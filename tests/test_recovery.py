@@ -11,13 +11,15 @@ import torch
 from helpers import config, train_cli, train_run
 
 from lrprl import checkpoint, run
-from lrprl.mcap_log import read_log
+from lrprl.mcap_log import McapWriter, read_log
+from lrprl.sac import train
 
 KILLS = [
-    # (robot, frame of the last checkpoint before the kill, prune done?)
-    ("fetch_reach", 200, True),  # in the random phase (init_random_frames 500)
-    ("walker2d", 600, True),  # mid-episode on Walker2d, after updates began
-    ("walker2d", 1000, False),  # between writing the checkpoint and pruning the older ones
+    # (robot, frame of the last checkpoint before the kill, prune done?, ensemble size)
+    ("fetch_reach", 200, True, 1),  # in the random phase (init_random_frames 500)
+    ("walker2d", 600, True, 1),  # mid-episode on Walker2d, after updates began
+    ("walker2d", 1000, False, 1),  # between writing the checkpoint and pruning the older ones
+    ("walker2d", 600, True, 2),  # mid-episode, both members of an ensemble
 ]
 
 
@@ -34,8 +36,10 @@ def killed_copy(full, dest, at: int, pruned: bool):
     (dest / "checkpoints" / "latest.json").write_text(json.dumps(latest))
 
 
-@pytest.mark.parametrize("robot, at, pruned", KILLS)
-def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, monkeypatch, robot, at, pruned):
+@pytest.mark.parametrize("robot, at, pruned, size", KILLS)
+def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(
+    tmp_path, monkeypatch, robot, at, pruned, size
+):
     monkeypatch.setattr(checkpoint, "KEEP", 100)  # keep every checkpoint of the reference run
     cfg = config(
         f"env={robot}",
@@ -45,18 +49,20 @@ def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, monk
         "budget.checkpoint_every=200",
         "budget.eval_every=300",
     )
-    full = train_run(cfg, tmp_path / "full")
-    state = torch.load(tmp_path / "full" / "checkpoints" / f"{at:012d}" / "state.pt", weights_only=True)
+    full = train(cfg, {s: tmp_path / f"full/seed{s}" for s in range(size)})
+    state = torch.load(tmp_path / "full/seed0/checkpoints" / f"{at:012d}" / "state.pt", weights_only=True)
     if robot == "walker2d":
         assert state["carrier"]["step_count"].item() > 0  # the kill falls inside an episode
-    killed_copy(tmp_path / "full", tmp_path / "killed", at, pruned)
+    for s in range(size):
+        killed_copy(tmp_path / f"full/seed{s}", tmp_path / f"killed/seed{s}", at, pruned)
     monkeypatch.setattr(checkpoint, "KEEP", 2)
-    resumed = train_run(cfg, tmp_path / "killed")
-    assert resumed["eval_curve"] == full["eval_curve"]
-    assert resumed["final_performance"] == full["final_performance"]
-    assert (resumed["updates"], resumed["episodes"]) == (full["updates"], full["episodes"])
-    log = read_log(tmp_path / "killed" / "run.mcap")
-    assert log.complete and [m["frame"] for m in log.topic("/resume")] == [at]
+    resumed = train(cfg, {s: tmp_path / f"killed/seed{s}" for s in range(size)})
+    for s in range(size):
+        assert resumed[s]["eval_curve"] == full[s]["eval_curve"]
+        assert resumed[s]["final_performance"] == full[s]["final_performance"]
+        assert (resumed[s]["updates"], resumed[s]["episodes"]) == (full[s]["updates"], full[s]["episodes"])
+        log = read_log(tmp_path / f"killed/seed{s}/run.mcap")
+        assert log.complete and [m["frame"] for m in log.topic("/resume")] == [at]
 
 
 def test_two_launches_at_once_one_trains_one_refuses(tmp_path):
@@ -101,29 +107,40 @@ def test_a_killed_run_refuses_another_config_and_a_failed_start_does_not(tmp_pat
     assert fixed["status"] == "done"
 
 
-def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+FULL_DISK = {
+    "OSError": OSError(28, "No space left on device"),
+    # what torch.save's zip writer raises on a full disk
+    "RuntimeError": RuntimeError("[enforce fail at inline_container.cc:664] . unexpected pos 64 vs 0"),
+}
+
+
+@pytest.mark.parametrize("size", [1, 2])
+@pytest.mark.parametrize("error", FULL_DISK)
+def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch, error, size):
     save, calls = torch.save, [0]
 
     def full_disk(obj, f, *args, **kwargs):
         if str(f).endswith("state.pt"):
             calls[0] += 1
-            if calls[0] == 2:
-                raise OSError(28, "No space left on device")
+            if calls[0] == size + 1:  # the second checkpoint of the first member
+                raise FULL_DISK[error]
         return save(obj, f, *args, **kwargs)
 
+    cfg = config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100")
+    dirs = {s: tmp_path / f"seed{s}" for s in range(size)}
     monkeypatch.setattr(torch, "save", full_disk)
-    with pytest.raises(checkpoint.CheckpointError, match="No space left on device.*last good checkpoint is"):
-        train_run(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)
-    ckpts = tmp_path / "checkpoints"
-    assert not list(ckpts.glob(".tmp-*")) and checkpoint.latest(ckpts).name == f"{100:012d}"
-    checkpoint.load_state(checkpoint.latest(ckpts))
-    result = run.read_result(tmp_path)
-    assert result["status"] == "failed" and "No space left" in result["error"]
+    with pytest.raises(
+        checkpoint.CheckpointError, match="at frame 200 .*last good checkpoint is .*000000000100"
+    ):
+        train(cfg, dirs)
+    for d in dirs.values():
+        ckpts = d / "checkpoints"
+        assert not list(ckpts.glob(".tmp-*")) and checkpoint.latest(ckpts).name == f"{100:012d}"
+        checkpoint.load_state(checkpoint.latest(ckpts))
+        result = run.read_result(d)
+        assert result["status"] == "failed" and "could not write the checkpoint" in result["error"]
     monkeypatch.undo()
-    assert (
-        train_run(config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100"), tmp_path)["status"]
-        == "done"
-    )
+    assert all(r["status"] == "done" for r in train(cfg, dirs).values())  # resumable
 
 
 BIN = __import__("os").path.dirname(__import__("sys").executable)
@@ -141,16 +158,29 @@ BIN = __import__("os").path.dirname(__import__("sys").executable)
         ("lrprl-report", [], "usage: lrprl-report sweeps=[DIR,...]"),
         ("lrprl-report", ["sweeps=[{tmp}/nowhere]"], "no such sweep directory"),
         ("lrprl-report", ["sweeps=[{tmp}/empty]"], "no runs under"),
+        (
+            "lrprl-explain",
+            ["runs=[{tmp}/empty]", "out={tmp}/afile/explained"],
+            "afile is a file, not a directory",
+        ),
+        (
+            "lrprl-report",
+            ["sweeps=[{tmp}/empty]", "out={tmp}/afile/report"],
+            "afile is a file, not a directory",
+        ),
+        ("lrprl-inspect", ["{tmp}/afile", "--csv", "{tmp}/nowhere/eval.csv"], "no such directory"),
     ],
 )
 def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message):
     (tmp_path / "empty").mkdir()
+    with McapWriter(tmp_path / "afile", {}) as log:  # a real log: a file, where a directory is wanted
+        log.log("/eval", {"frame": 1})
     before = sorted(tmp_path.rglob("*"))
     cmd = [f"{BIN}/{app}", *[a.format(tmp=tmp_path) for a in args]]
     if app == "lrprl-train":
         cmd += ["budget=smoke", "progress=false", f"hydra.run.dir={tmp_path}/run"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    assert out.returncode == 1, out.stdout + out.stderr
+    assert out.returncode == (2 if app == "lrprl-inspect" else 1), out.stdout + out.stderr
     lines = out.stderr.strip().splitlines()
     assert lines[-1] == f"{app}: " + lines[-1].split(": ", 1)[1] and message in lines[-1], out.stderr
     assert "Traceback" not in out.stderr
@@ -173,3 +203,15 @@ def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
     )
     assert out.returncode == 1 and "explains walker2d, but the sweeps hold fetch_reach" in out.stderr
     assert not (tmp_path / "report").exists()
+
+
+def test_a_refused_relaunch_leaves_the_report_counting_the_run_it_refused_to_touch(tmp_path):
+    from lrprl.analysis.collect import collect
+
+    run_dir = tmp_path / "sweep" / "fetch_reach/mlp/standard/seed0"
+    out, _ = train_cli(run_dir, "env=fetch_reach", "net=mlp").communicate(timeout=300)
+    refused = train_cli(run_dir, "env=fetch_reach", "net=mlp", "sac.lr=0.01")
+    out, _ = refused.communicate(timeout=300)
+    assert refused.returncode == 1 and "different config" in out.strip().splitlines()[-1], out
+    (row,) = collect([tmp_path / "sweep"])
+    assert row["status"] == "done" and row["error"] is None, row

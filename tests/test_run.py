@@ -124,14 +124,14 @@ def test_the_report_app_imports_neither_torch_nor_mujoco():
     assert json.loads(out.stdout.replace("'", '"')) == []
 
 
-def test_a_result_that_is_not_its_directorys_run_is_reported_failed(tmp_path):
+def test_a_run_is_judged_by_its_own_files_not_by_what_hydra_last_launched_there(tmp_path):
     d = done_run(tmp_path, 0, "", -5.0)
     (d / ".hydra").mkdir()
     (d / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config(0)))
-    assert [r["status"] for r in collect([tmp_path])] == ["done"]  # Hydra launched this very run
+    assert [r["status"] for r in collect([tmp_path])] == ["done"]
+    # a relaunch with another config: refused by the trainer, but Hydra rewrote .hydra/ first
     (d / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config(0, "block:elbow_flex")))
-    (row,) = collect([tmp_path])
-    assert row["status"] == "failed" and "conflicting run" in row["error"]
+    assert [r["status"] for r in collect([tmp_path])] == ["done"]  # the run there is intact
     result = run.read_result(d)
     result["final_performance"] = 3.0
     result["config"]["seed"] = 7  # edited by hand: the hash no longer matches
@@ -172,3 +172,52 @@ def test_out_of_range_values_are_refused(key, value, message):
     (bad[section] if section else bad)[field] = value
     with pytest.raises(ValueError, match=message):
         check_train(bad)
+
+
+def test_a_result_copied_into_another_seeds_directory_is_a_mismatch_not_a_second_seed(tmp_path):
+    seed0 = done_run(tmp_path, 0, "", -5.0)
+    seed1 = seed0.parent / "seed1"
+    seed1.mkdir()
+    (seed1 / run.RESULT).write_text((seed0 / run.RESULT).read_text())  # no .hydra/: nothing else to go by
+    other = tmp_path / "fetch_reach/mlp/occlude-goal/seed0"
+    other.mkdir(parents=True)
+    (other / run.RESULT).write_text((seed0 / run.RESULT).read_text())
+    rows = {r["run_dir"]: r for r in collect([tmp_path])}
+    assert rows[str(seed0)]["status"] == "done"
+    assert (
+        rows[str(seed1)]["status"] == "failed"
+        and "seed 0's, in a directory of seed 1" in rows[str(seed1)]["error"]
+    )
+    assert rows[str(other)]["status"] == "failed" and "setting standard" in rows[str(other)]["error"]
+    custom = tmp_path / "curves" / "mine"  # a directory of the user's own naming is not judged by its name
+    custom.mkdir(parents=True)
+    (custom / run.RESULT).write_text((seed0 / run.RESULT).read_text())
+    assert run.mismatch(custom, run.read_result(custom)) is None
+
+
+def test_the_layout_has_one_owner_that_the_configs_and_the_trainer_use(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from lrprl.apps.train import CONF_DIR
+    from lrprl.config import member_configs
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=["setting=block:wrist_roll", "seed=4"], return_hydra_config=True)
+        adapt = compose(
+            "train", overrides=["+experiment=demo_adaptation", "init_from=x"], return_hydra_config=True
+        )
+    assert cfg.hydra.run.dir == "runs/fetch_reach/gn/block-lock-wrist_roll/seed4"
+    assert cfg.hydra.sweep.subdir == "fetch_reach/gn/block-lock-wrist_roll/seed4"
+    assert adapt.hydra.sweep.subdir == "adapted/fetch_reach/gn/standard/seed0"
+    job = config(seed=2) | {"ensemble": {"size": 2, "settings": []}}
+    members = member_configs(job)
+    in_layout = tmp_path / run.run_path_of(job)
+    assert run.member_dirs(in_layout, job, members) == {2: in_layout, 3: in_layout.parent / "seed3"}
+    mine = tmp_path / "mine"  # hydra.run.dir=mine: the members below it, not beside it
+    assert run.member_dirs(mine, job, members) == {2: mine / "standard/seed2", 3: mine / "standard/seed3"}
+    assert run.member_dirs(mine, config(seed=2), [config(seed=2)]) == {2: mine}
+    pack = job | {"ensemble": {"size": 1, "settings": ["standard", "occlude:goal"]}, "setting": "standard"}
+    assert run.member_dirs(in_layout, pack, member_configs(pack)) == {
+        ("standard", 2): in_layout,
+        ("occlude:goal", 2): in_layout.parent.parent / "occlude-goal/seed2",
+    }

@@ -13,9 +13,14 @@ from lrprl.mcap_log import read_log
 from lrprl.sac import train
 
 
-@pytest.mark.parametrize("env", ["walker2d", "fetch_reach"])
-def test_a_short_gn_run_writes_all_files(tmp_path, env):
-    result = train_run(config(f"env={env}", "net=gn"), tmp_path)
+@pytest.mark.parametrize("env, size", [("walker2d", 1), ("fetch_reach", 1), ("fetch_reach", 2)])
+def test_a_short_gn_run_writes_all_files(tmp_path, env, size):
+    """Alone, and as the first member of an ensemble of two."""
+    results = train(
+        config(f"env={env}", "net=gn"),
+        {s: tmp_path if s == 0 else tmp_path / f"mate{s}" for s in range(size)},
+    )
+    result = results[0]
     assert result["status"] == "done" and result["frames"] == 400
     assert [e["frame"] for e in result["eval_curve"]] == [200, 400]
     on_disk = json.loads((tmp_path / "result.json").read_text())
@@ -115,13 +120,16 @@ def test_a_non_finite_loss_marks_the_run_diverged_and_keeps_the_last_checkpoint(
         assert results[1]["status"] == "done" and results[1]["frames"] == 1000
 
 
-def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_error(tmp_path):
+@pytest.mark.parametrize("size", [1, 2])
+def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_error(tmp_path, size):
     cfg = config("env=fetch_reach", "net=mlp", "budget.total_frames=600")
-    done = train_run(cfg, tmp_path)
-    (tmp_path / "result.json").unlink()
-    newest, older = sorted((tmp_path / "checkpoints").glob("0*"), reverse=True)[:2]
-    (newest / "state.pt").write_bytes(b"not a checkpoint")
-    resumed = train_run(cfg, tmp_path)  # from the older checkpoint, to the same end
+    dirs = {s: tmp_path if s == 0 else tmp_path / f"mate{s}" for s in range(size)}
+    done = train(cfg, dirs)[0]
+    for d in dirs.values():
+        (d / "result.json").unlink()
+        newest, older = sorted((d / "checkpoints").glob("0*"), reverse=True)[:2]
+        (newest / "state.pt").write_bytes(b"not a checkpoint")
+    resumed = train(cfg, dirs)[0]  # from the older checkpoint, to the same end
     assert resumed["status"] == "done" and resumed["frames"] == 600
     assert [e["frame"] for e in resumed["eval_curve"]] == [e["frame"] for e in done["eval_curve"]]
     (resume,) = read_log(tmp_path / "run.mcap").topic("/resume")[-1:]
@@ -155,6 +163,12 @@ def test_bad_overrides_fail_before_training(tmp_path, override, message):
 def test_a_run_directory_never_mixes_two_configs(tmp_path):
     from lrprl.run import RunDirConflict
 
-    train_run(config("env=fetch_reach", "net=mlp"), tmp_path)
+    train_run(config("env=fetch_reach", "net=mlp"), tmp_path / "seed0")
     with pytest.raises(RunDirConflict, match="different config"):
-        train_run(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path)
+        train_run(config("env=fetch_reach", "net=mlp", "sac.lr=0.001"), tmp_path / "seed0")
+    with pytest.raises(RunDirConflict, match="different config"):  # as an ensemble member: no mate starts
+        train(
+            config("env=fetch_reach", "net=mlp", "sac.lr=0.001"),
+            {1: tmp_path / "seed1", 0: tmp_path / "seed0"},
+        )
+    assert not (tmp_path / "seed1").exists()

@@ -8,7 +8,7 @@ defaults:
 
 sweep_name: fetch_reach_evaluation
 ensemble:
-  size: 10   # seeds trained together per job (lrprl.ensemble; 1 = one process per run)
+  size: 10   # seeds trained together per job (lrprl.sac; 1 = one process per run)
 hydra:
   sweeper:
     params:

@@ -12,7 +12,7 @@ sweep_name: walker2d_evaluation
 env:
   max_episode_steps: 200
 ensemble:
-  size: 10   # seeds trained together per job (lrprl.ensemble; 1 = one process per run)
+  size: 10   # seeds trained together per job (lrprl.sac; 1 = one process per run)
 hydra:
   sweeper:
     params:

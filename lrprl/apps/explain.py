@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import hydra
 from omegaconf import OmegaConf
 
-from lrprl.apps import one_line_errors
+from lrprl.apps import check_output_dir, one_line_errors
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import explain_dir, register
 
@@ -25,7 +23,7 @@ def main(cfg) -> None:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError, CheckpointError)):
-        out = Path(explain_dir(cfg.out, cfg.runs))
+        out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
         rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
         rule = make_rule(rule.pop("name"), **rule)
         report = explain(

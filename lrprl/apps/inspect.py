@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 from collections import Counter
 
@@ -72,6 +73,10 @@ def main(argv=None) -> int:
         )
     elif args.csv:
         fields = sorted({k for _, _, m in messages for k in m})
+        folder = os.path.dirname(args.csv) or "."
+        if not os.path.isdir(folder):
+            print(f"lrprl-inspect: --csv {args.csv}: no such directory {folder}", file=sys.stderr)
+            return 2
         with open(args.csv, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["topic", "log_time_ns", *fields])

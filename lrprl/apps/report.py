@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import hydra
 
-from lrprl.apps import one_line_errors
+from lrprl.apps import check_output_dir, one_line_errors
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import register, report_dir
 
@@ -18,7 +16,7 @@ def main(cfg) -> None:
     from lrprl.analysis.report import report
 
     with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):
-        out = Path(report_dir(cfg.out, cfg.sweeps))
+        out = check_output_dir(report_dir(cfg.out, cfg.sweeps), "out")
         full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name)
     for tag, section in full.items():
         if tag.endswith("_adaptation"):

@@ -65,31 +65,19 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
     for config in configs.values():
         env_kwargs(config)  # every member's names, before anything is written
     check_one_shape(list(configs.values()))
+    sources = {key: run.source_run(c) if c.get("init_from") else None for key, c in configs.items()}
+    for key, config in configs.items():  # every member's directory, read only: a conflict stops all
+        run.check(Path(run_dirs[key]), run.config_hash(config))
     keys = obs_keys_of(base["net"]["kind"])
-    results, members, errors = {}, [], []
     with ExitStack() as held:
-        todo = []
-        for key, run_dir in run_dirs.items():
-            config, run_dir = configs[key], Path(run_dir)
-            source = run.source_run(config) if config.get("init_from") else None
-            run_dir.mkdir(parents=True, exist_ok=True)
-            held.enter_context(run.lock(run_dir))  # one trainer per run directory
-            chash = run.config_hash(config)
-            previous = run.check(run_dir, chash)
-            if previous and previous.get("status") == "done":
-                results[key] = previous
-            else:
-                todo.append((key, config, chash, run_dir, source))
-        for key, config, chash, run_dir, source in todo:  # one that cannot start fails alone
+        results, todo = _claim(run_dirs, configs, held)
+        members, errors = [], []
+        for key, config, chash, run_dir in todo:  # one that cannot start fails alone
             try:
-                members.append(
-                    (
-                        key,
-                        open_member(
-                            config, chash, run_dir, source, device, on_eval_of(config), _stored_keys(keys)
-                        ),
-                    )
+                m = open_member(
+                    config, chash, run_dir, sources[key], device, on_eval_of(config), _stored_keys(keys)
                 )
+                members.append((key, m))
             except Exception as e:
                 errors.append(e)
                 results[key] = run.read_result(run_dir)
@@ -100,6 +88,22 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
     if errors:  # the job fails as a lone run would, after its other members have trained
         raise errors[0]
     return {key: results[key] for key in run_dirs}
+
+
+def _claim(run_dirs: dict, configs: dict, held: ExitStack) -> tuple[dict, list]:
+    """Lock every run directory (one trainer each, :func:`lrprl.run.lock`) and sort the runs into
+    the done (``{key: result}``) and those to train (``[(key, config, hash, dir)]``)."""
+    results, todo = {}, []
+    for key, run_dir in run_dirs.items():
+        run_dir, chash = Path(run_dir), run.config_hash(configs[key])
+        run_dir.mkdir(parents=True, exist_ok=True)
+        held.enter_context(run.lock(run_dir))
+        previous = run.check(run_dir, chash)  # again, now that it is ours
+        if previous and previous.get("status") == "done":
+            results[key] = previous
+        else:
+            todo.append((key, configs[key], chash, run_dir))
+    return results, todo
 
 
 def _member_config(base: dict, key) -> dict:
