@@ -13,8 +13,6 @@ from enum import Enum
 
 from hydra.core.config_store import ConfigStore
 
-from lrprl.run import run_path_of
-from lrprl.setting import all_settings as settings_of
 from lrprl.setting import of_config
 
 
@@ -200,48 +198,6 @@ def explain_dir(out, runs) -> str:
     )
 
 
-def _plain(value):
-    """Resolvers receive enum fields as enums."""
-    return getattr(value, "name", value)
-
-
-def run_dir(layout: str = "", *, _root_) -> str:
-    """``${lrprl.run_dir:}``: the job's run directory inside ``runs/`` or a sweep,
-    :func:`lrprl.run.run_path_of` of the config being composed; ``${lrprl.run_dir:adaptation}``
-    puts ``adapted/`` or ``scratch/`` first (by ``init_from``)."""
-    from omegaconf import OmegaConf
-
-    if layout not in ("", "adaptation"):
-        raise ValueError(f"lrprl.run_dir: unknown layout {layout!r}; valid: '' or adaptation")
-    config = {
-        "env": {"name": _plain(_root_.env.name)},
-        "net": {"kind": _plain(_root_.net.kind)},
-        "ablation": OmegaConf.to_container(_root_.ablation, resolve=True, enum_to_str=True),
-        "setting": _root_.setting,
-        "seed": _root_.seed,
-        "init_from": _root_.get("init_from"),
-    }
-    return run_path_of(config, origin=layout == "adaptation")
-
-
-def all_settings(env: str, kinds: str = "standard+occlude+block") -> str:
-    """``standard,occlude:<e1>,…,block:<j1>,…`` for a sweeper: every setting of ``env``'s robot
-    whose kind is in ``kinds`` (``+``-separated; e.g. ``block`` for the adaptation sweeps)."""
-    from lrprl.envs.entities import entity_graph
-
-    wanted = kinds.split("+")
-    return ",".join(str(s) for s in settings_of(entity_graph(env)) if s.kind in wanted)
-
-
-def setting_packs(env: str, net: str = "mlp") -> str:
-    """Every setting of ``env``'s robot (as :func:`all_settings`) in packs that one ensemble can
-    stack, for a sweeper over ``ensemble.settings``: ``[standard,block:…],[occlude:…],…``."""
-    from lrprl.envs.entities import entity_graph
-    from lrprl.setting import packs
-
-    return ",".join("[" + ",".join(map(str, pack)) + "]" for pack in packs(entity_graph(env), _plain(net)))
-
-
 def member_configs(config: dict) -> list[dict]:
     """The runs a job trains, each as the config it has when trained alone: every setting of
     ``ensemble.settings`` (else the job's own ``setting``) x seeds ``seed … seed + size − 1``."""
@@ -274,17 +230,6 @@ def check_one_shape(configs: list[dict]) -> None:
             f"ensemble.settings mixes network shapes ({groups}); pack only settings of one shape, "
             "as ${lrprl.setting_packs:<env>,<net>} does"
         )
-
-
-def seed_starts(n_seeds: int, size: int) -> str:
-    """The sweeper's ``seed`` values for ``n_seeds`` seeds packed into ensembles of ``size``:
-    ``range(0, n_seeds, size)`` (each job trains seeds s … s+size−1)."""
-    if size < 1 or n_seeds % size:
-        divisors = [d for d in range(1, n_seeds + 1) if n_seeds % d == 0]
-        raise ValueError(
-            f"ensemble.size={size} does not divide the sweep's {n_seeds} seeds; valid: {', '.join(map(str, divisors))}"
-        )
-    return f"range(0,{n_seeds},{size})"
 
 
 def resolve_device(name: str):
@@ -345,13 +290,11 @@ def check_train(config: dict) -> None:
 
 
 def register() -> None:
-    """Register the schemas (``train_schema``, ``explain_schema``) and the resolvers used in ``conf/``."""
+    """Register the schemas (``train_schema``, ``explain_schema``, ``report_schema``) and the
+    ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
+    from lrprl.resolvers import register_resolvers
+
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
     ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
     ConfigStore.instance().store(name="report_schema", node=ReportConfig)
-    from omegaconf import OmegaConf
-
-    OmegaConf.register_new_resolver("lrprl.run_dir", run_dir, replace=True)
-    OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
-    OmegaConf.register_new_resolver("lrprl.seed_starts", seed_starts, replace=True)
-    OmegaConf.register_new_resolver("lrprl.setting_packs", setting_packs, replace=True)
+    register_resolvers()

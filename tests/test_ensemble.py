@@ -10,10 +10,11 @@ import torch
 from helpers import TINY, config, train_run
 
 from lrprl import run
-from lrprl.config import member_configs, seed_starts, setting_packs
+from lrprl.config import member_configs
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
 from lrprl.mcap_log import read_log
+from lrprl.resolvers import seed_starts, setting_packs
 from lrprl.sac import train
 from lrprl.sac.loss import StackedSACLoss
 from lrprl.setting import Setting, all_settings

@@ -268,21 +268,7 @@ def section(summary: dict, entities: list[str], env: str, net: str, figure_names
         "Substitution (entity importance right after the fault → after adaptation; paired t-test over seeds, p ≤ 0.05):",
         "",
     ]
-    for j, s in summary["joints"].items():
-        change = s["entity_importance"]
-        if change is None:
-            md.append(f"- {j}: no importance logged (train with explain_during_training=true)")
-            continue
-        moved = [
-            f"{e} {'rose' if a > b else 'fell'} ({b:.2f} → {a:.2f}, p = {p:.3f})"
-            for e, b, a, p in zip(entities, change["before"], change["after"], change["p"])
-            if p <= 0.05
-        ]
-        md.append(
-            f"- {j} broken: "
-            + ("; ".join(moved) if moved else "no significant change")
-            + f" (n = {change['n']})"
-        )
+    md += _substitution(summary, entities)
     faith = summary["faithfulness"]
     md.append("")
     if "spearman" in faith:
@@ -297,3 +283,24 @@ def section(summary: dict, entities: list[str], env: str, net: str, figure_names
         )
     md += [""] + [f"![adaptation]({name})" for name in figure_names] + [""]
     return md
+
+
+def _substitution(summary: dict, entities: list[str]) -> list[str]:
+    """One line per broken joint: the entities whose importance changed under adaptation."""
+    lines = []
+    for j, s in summary["joints"].items():
+        change = s["entity_importance"]
+        if change is None:
+            lines.append(f"- {j}: no importance logged (train with explain_during_training=true)")
+            continue
+        moved = [
+            f"{e} {'rose' if a > b else 'fell'} ({b:.2f} → {a:.2f}, p = {p:.3f})"
+            for e, b, a, p in zip(entities, change["before"], change["after"], change["p"])
+            if p <= 0.05
+        ]
+        lines.append(
+            f"- {j} broken: "
+            + ("; ".join(moved) if moved else "no significant change")
+            + f" (n = {change['n']})"
+        )
+    return lines

@@ -18,7 +18,7 @@ import numpy as np
 
 from lrprl.analysis import adaptation, stats
 from lrprl.analysis.collect import collect, write_csv
-from lrprl.analysis.figures import bars, heatmap_figure, p_values, plt
+from lrprl.analysis.figures import evaluation_figure, heatmap_figure
 from lrprl.setting import KINDS, Setting
 
 
@@ -94,51 +94,6 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
                 **corr,
             }
     return out
-
-
-def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
-    """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
-    normalised final performance with 95 % CI, p-value matrix (p ≤ 0.05 marked)."""
-    rows = [k for k in KINDS if k in summary["tests"]]
-    if not rows:
-        return
-    fig, axes = plt.subplots(len(rows), 3, figsize=(16, 4.6 * len(rows)), squeeze=False)
-    for ax_row, kind in zip(axes, rows):
-        names = summary["tests"][kind]["settings"]
-        items = [n.partition(":")[2] or "standard" for n in names]
-        imp_ax, perf_ax, p_ax = ax_row
-        ablation = KINDS[kind]
-        if relevance is not None:
-            bars(
-                imp_ax,
-                relevance[ablation.recorded],
-                relevance[ablation.importance],
-                title=f"LRP {ablation.target} importance",
-                ylabel="importance / max",
-            )
-        else:
-            imp_ax.text(0.5, 0.5, "no relevance.json given", ha="center", va="center")
-            imp_ax.set_axis_off()
-        s = [summary["settings"][n] for n in names]
-        values = np.array([x["normalised"] for x in s])
-        err = np.array([[v - x["normalised_ci"][0], x["normalised_ci"][1] - v] for v, x in zip(values, s)]).T
-        err = np.nan_to_num(np.abs(err))
-        bars(
-            perf_ax,
-            items,
-            values,
-            err,
-            f"final performance after {ablation.label}",
-            "relative to standard",
-            color="C2",
-        )
-        p_values(
-            p_ax, np.array(summary["tests"][kind]["p"]), items, f"p-values ({summary['method']}); * p ≤ 0.05"
-        )
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _fmt(x, digits=3):

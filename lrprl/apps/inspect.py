@@ -43,6 +43,22 @@ def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
+def _write_csv(path: str, messages) -> None:
+    """One row per message: topic, log time, then every field any message has."""
+    fields = sorted({k for _, _, m in messages for k in m})
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["topic", "log_time_ns", *fields])
+        for topic, t, m in messages:
+            w.writerow(
+                [
+                    topic,
+                    t,
+                    *(json.dumps(m[k]) if isinstance(m.get(k), list) else m.get(k, "") for k in fields),
+                ]
+            )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="lrprl-inspect", description=__doc__.splitlines()[0])
     parser.add_argument("file")
@@ -72,22 +88,13 @@ def main(argv=None) -> int:
             + (f" ({log.error})" if log.error else "")
         )
     elif args.csv:
-        fields = sorted({k for _, _, m in messages for k in m})
-        folder = os.path.dirname(args.csv) or "."
-        if not os.path.isdir(folder):
-            print(f"lrprl-inspect: --csv {args.csv}: no such directory {folder}", file=sys.stderr)
+        if not os.path.isdir(os.path.dirname(args.csv) or "."):
+            print(
+                f"lrprl-inspect: --csv {args.csv}: no such directory {os.path.dirname(args.csv)}",
+                file=sys.stderr,
+            )
             return 2
-        with open(args.csv, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["topic", "log_time_ns", *fields])
-            for topic, t, m in messages:
-                w.writerow(
-                    [
-                        topic,
-                        t,
-                        *(json.dumps(m[k]) if isinstance(m.get(k), list) else m.get(k, "") for k in fields),
-                    ]
-                )
+        _write_csv(args.csv, messages)
         print(f"wrote {len(messages)} messages to {args.csv}")
     elif args.config:
         print(json.dumps(log.config, indent=2))

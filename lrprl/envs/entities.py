@@ -198,14 +198,7 @@ def resolve(robot: RobotSpec, env: gym.Env) -> EntityGraph:
         obs_indices[GOAL] = tuple(goal_index)
     width = max(len(r) for r in rows)
     edge_index = np.array([r + [-1] * (width - len(r)) for r in rows], dtype=np.int64)
-    action_names = []
-    for a in range(model.nu):
-        joint = int(model.actuator_trnid[a, 0])
-        if joint not in owner:
-            raise ValueError(
-                f"{robot.name}: actuator {a} drives joint {model.joint(joint).name!r}, not an entity's"
-            )
-        action_names.append(owner[joint])
+    action_names = _action_names(robot, model, owner)
     graph = EntityGraph(
         robot=robot.name,
         entities=tuple(obs_indices),
@@ -223,6 +216,19 @@ def resolve(robot: RobotSpec, env: gym.Env) -> EntityGraph:
     if covered != list(range(graph.obs_dim)):
         raise ValueError(f"{robot.name}: entities do not partition the observation ({covered})")
     return graph
+
+
+def _action_names(robot: RobotSpec, model, owner: dict[int, str]) -> list[str]:
+    """The entity each actuator drives (through its joint), in actuator order."""
+    names = []
+    for a in range(model.nu):
+        joint = int(model.actuator_trnid[a, 0])
+        if joint not in owner:
+            raise ValueError(
+                f"{robot.name}: actuator {a} drives joint {model.joint(joint).name!r}, not an entity's"
+            )
+        names.append(owner[joint])
+    return names
 
 
 def _nq(model, j) -> int:

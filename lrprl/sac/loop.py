@@ -159,44 +159,25 @@ def _train_together(members: list[Member], keys, device) -> None:
     for m in members:
         if m not in active:
             m.finish("done")
+    if not active:
+        return
     collection = None
     try:
-        if not active:
-            return
-        states = [m.saved for m in active]
-        stack = Stack(active, keys, states)
-        collection = BatchedCollection(
-            active, stack.loss, device, [s if s and "env" in s else None for s in states]
-        )
+        stack = Stack(active, keys, [m.saved for m in active])
+        # where each env stands: a checkpoint's (an adapting run's saved state has networks only)
+        resumed = [m.saved if m.saved and "env" in m.saved else None for m in active]
+        collection = BatchedCollection(active, stack.loss, device, resumed)
         if active[0].progress.frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
             _evaluate(active, stack)  # the trained policy, unchanged, on the broken robot
-        bar = tqdm(
-            total=budget["total_frames"],
-            initial=active[0].progress.frames,
-            disable=not config["progress"],
-            unit="frame",
-        )
-        clock = [time.perf_counter(), active[0].progress.frames]
-        while active:
-            before = active[0].progress.frames
-            for m, batch in zip(active, collection.collect(random=before < budget["init_random_frames"])):
-                m.store(batch.reshape(-1), _stored_keys(keys))
-            frames = active[0].progress.frames  # every member's: they move in lockstep
-            if frames > budget["init_random_frames"]:
-                n = max(1, round((frames - before) * config["sac"]["utd"]))
-                stack, left = _updates(stack, active, n, device)
-                if not left:
-                    break
-                if len(left) < len(active):
-                    collection = collection.without([active.index(m) for m in left], stack.loss, device)
-                    active = left
-            _end_of_batch(active, stack, collection, before, frames, clock)
-            bar.update(frames - before)
-            if frames >= budget["total_frames"]:
-                for m in active:
-                    m.finish("done")
-                active = []
-        bar.close()
+        first = active[0].progress.frames
+        with tqdm(
+            total=budget["total_frames"], initial=first, disable=not config["progress"], unit="frame"
+        ) as bar:
+            clock = [time.perf_counter(), first]
+            while active:
+                before = active[0].progress.frames
+                stack, collection, active, frames = _batch(stack, collection, active, keys, device, clock)
+                bar.update(frames - before)
     except BaseException as e:
         for m in members:
             if m.result["status"] == "running":
@@ -205,6 +186,30 @@ def _train_together(members: list[Member], keys, device) -> None:
     finally:
         if collection is not None:
             collection.shutdown()
+
+
+def _batch(stack: Stack, collection, active: list[Member], keys, device, clock):
+    """One batch of the loop: collect → store → update → evaluate / checkpoint. Returns
+    ``(stack, collection, members still training, frames)``."""
+    config = active[0].config
+    budget = config["budget"]
+    before = active[0].progress.frames
+    for m, batch in zip(active, collection.collect(random=before < budget["init_random_frames"])):
+        m.store(batch.reshape(-1), _stored_keys(keys))
+    frames = active[0].progress.frames  # every member's: they move in lockstep
+    if frames > budget["init_random_frames"]:
+        stack, left = _updates(stack, active, max(1, round((frames - before) * config["sac"]["utd"])), device)
+        if not left:
+            return stack, collection, [], frames
+        if len(left) < len(active):
+            collection = collection.without([active.index(m) for m in left], stack.loss, device)
+            active = left
+    _end_of_batch(active, stack, collection, before, frames, clock)
+    if frames >= budget["total_frames"]:
+        for m in active:
+            m.finish("done")
+        active = []
+    return stack, collection, active, frames
 
 
 def _evaluate(members: list[Member], stack: Stack) -> None:

@@ -19,6 +19,7 @@ from lrprl.envs import env_kwargs, make_env
 from lrprl.lrp.algorithm import rollout_states
 from lrprl.mcap_log import MCAPLogger, McapWriter
 from lrprl.nets import build_actor_critic
+from lrprl.nets.builders import build_qvalue
 from lrprl.sac.record import Progress, new_result, open_log, write_result
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -128,23 +129,7 @@ def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval
     recorded ``failed`` in its ``result.json``, with the reason, and the error raised."""
     result = new_result(config, chash, source)
     try:
-        torch.manual_seed(config["seed"])
-        kwargs = env_kwargs(config)
-        env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
-        net = config["net"]
-        build = (
-            net["kind"],
-            env.entity_graph,
-            env.action_spec,
-            tuple(net["gn_hidden"]),
-            tuple(net["mlp_hidden"]),
-        )
-        actor, q1 = build_actor_critic(*build)
-        q2 = build_actor_critic(*build)[1]
-        sac = config["sac"]
-        buffer = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(sac["buffer_size"], device=device), batch_size=sac["batch_size"]
-        )
+        env, eval_env, actor, q1, q2, buffer = _build(config, device)
         progress, saved, skipped = _restore(run_dir, buffer)
         if saved is None and source is not None:
             saved = _adapt_from(source[0], buffer, config["init_buffer"])
@@ -173,6 +158,27 @@ def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval
     if device.type == "cuda":
         member.cuda_rng = (device, torch.cuda.get_rng_state(device))
     return member
+
+
+def _build(config: dict, device):
+    """``(env, eval env, actor, Q₁, Q₂, replay buffer)`` of a run, as its seed decides: the
+    policy and two independently initialised critics (PyTorch's default initialisation)."""
+    torch.manual_seed(config["seed"])
+    kwargs = env_kwargs(config)
+    env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
+    net = config["net"]
+    shape = (
+        net["kind"],
+        env.entity_graph,
+        env.action_spec,
+        tuple(net["gn_hidden"]),
+        tuple(net["mlp_hidden"]),
+    )
+    actor, q1 = build_actor_critic(*shape)
+    q2 = build_qvalue(*shape)
+    sac = config["sac"]
+    storage = LazyTensorStorage(sac["buffer_size"], device=device)
+    return env, eval_env, actor, q1, q2, TensorDictReplayBuffer(storage=storage, batch_size=sac["batch_size"])
 
 
 def _restore(run_dir: Path, buffer) -> tuple[Progress, dict | None, list[str] | None]:
