@@ -172,3 +172,16 @@ def test_a_run_directory_never_mixes_two_configs(tmp_path):
             {1: tmp_path / "seed1", 0: tmp_path / "seed0"},
         )
     assert not (tmp_path / "seed1").exists()
+
+
+def test_a_checkpoint_of_lrprl_0_1_is_a_clear_error_not_a_wrong_resume(tmp_path):
+    cfg = config("env=fetch_reach", "net=mlp")
+    train_run(cfg, tmp_path)
+    (tmp_path / "result.json").unlink()
+    newest = checkpoint.latest(tmp_path / "checkpoints")
+    state = torch.load(newest / "state.pt", weights_only=True)
+    old = {k: v for k, v in state.items() if k not in ("format", "sac", "actor")} | {"loss": state["sac"]}
+    for folder in (tmp_path / "checkpoints").glob("0*"):
+        torch.save(old, folder / "state.pt")  # the 0.1 layout: SACLoss's state_dict under "loss"
+    with pytest.raises(checkpoint.CheckpointError, match="written by lrprl 0.1"):
+        train_run(cfg, tmp_path)

@@ -6,7 +6,7 @@ at every step explain each action element, ``R^(i)_c += LRP(μ(s_t) ⊙ e_i)``; 
 (:func:`algorithm1`). Across seeds the per-seed matrices are averaged. All visited states are
 explained in one batched LRP pass.
 
-Sign convention (a real choice, see DESIGN.md): ``signed`` (default, as the authors) averages the
+Sign convention (a real choice, docs/explanation.md): ``signed`` (default, as the authors) averages the
 signed relevance and takes magnitudes only when normalising; ``abs`` averages ``|R|`` per step,
 so opposite-signed contributions cannot cancel.
 

@@ -4,7 +4,8 @@
 submodule that LRP needs (``nn.Linear`` and :class:`~lrprl.nets.gn.MeanAggregation`), on exit
 it removes them, leaving the module exactly as it was. Each hook stores the layer's input and
 output (the pre-activation ``z``, since ReLUs are modules of their own) — a
-module called twice would overwrite it, so a second call is an error (DESIGN.md pitfall).
+module called twice would overwrite it, so a second call is an error (the pitfall of
+hook-based LRP libraries, docs/explanation.md).
 """
 
 from __future__ import annotations

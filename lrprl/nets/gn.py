@@ -10,7 +10,8 @@ and global features ``u``, one block computes::
 
 with each φ a linear map followed by a ReLU (none on an output head). Every aggregation ρ is a
 :class:`MeanAggregation` module — an explicit, fixed linear map ``y = A x`` over the entity axis —
-so LRP can give it its own rule (DESIGN.md: a functional ``torch.mean`` breaks gradient-based LRP).
+so LRP can give it its own rule (docs/explanation.md: through a functional ``torch.mean``,
+gradient-based LRP gives every entity the same relevance).
 No module is called twice in a forward pass: each φ is applied once to a batched tensor.
 Shapes: edges ``[*B, E, Fe]``, nodes ``[*B, N, Fv]``, globals ``[*B, Fu]``.
 """
