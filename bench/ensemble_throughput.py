@@ -29,10 +29,11 @@ import torch
 from omegaconf import OmegaConf
 
 from lrprl.config import TrainConfig
-from lrprl.nets.builders import _obs_keys
+from lrprl.nets.builders import obs_keys
 from lrprl.run import config_hash, plain_config
 from lrprl.sac import train
-from lrprl.sac.loop import Stack, _stored_keys, _updates
+from lrprl.sac.loop import Stack, _updates
+from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
 
@@ -87,12 +88,12 @@ def loop(net: str, k: int, frames: int, device: str, precision: str = "fp32") ->
 
 def members(cfg: dict, k: int, device, root: str) -> list:
     """K runs as the loop opens them, their replay buffers filled with 1000 steps."""
-    keys = _stored_keys(_obs_keys(cfg["net"]["kind"]))
+    keys = batch_keys(obs_keys(cfg["net"]["kind"]))
     out = []
     for seed in range(k):
         c = cfg | {"seed": seed}
         (Path(root) / f"seed{seed}").mkdir(parents=True)
-        m = open_member(c, config_hash(c), Path(root) / f"seed{seed}", None, device, [], keys)
+        m = open_member(c, config_hash(c), Path(root) / f"seed{seed}", None, device, [])
         m.buffer.extend(m.env.rollout(1000, break_when_any_done=False).select(*keys))
         out.append(m)
     return out
@@ -140,7 +141,7 @@ def main() -> None:
             with tempfile.TemporaryDirectory() as root:
                 cfg = config(net, args.device)
                 group = members(cfg, k, device, root)
-                keys = _obs_keys(cfg["net"]["kind"])
+                keys = obs_keys(cfg["net"]["kind"])
                 lone = [Stack([m], keys, [None]) for m in group]
                 stacks = {p: Stack(group, keys, [None] * k) for p in ("fp32", "bf16")}
                 stacks["bf16"].loss.precision = "bf16"

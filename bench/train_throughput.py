@@ -26,7 +26,7 @@ from omegaconf import OmegaConf
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from lrprl.config import NetKind, TrainConfig
-from lrprl.nets.builders import _obs_keys
+from lrprl.nets.builders import obs_keys
 from lrprl.run import plain_config
 from lrprl.sac import train
 from lrprl.sac.loop import Stack
@@ -99,7 +99,7 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float, fl
         (m,) = members(
             config | {"sac": config["sac"] | {"buffer_size": 10_000}}, 1, torch.device("cpu"), root
         )
-        keys = _obs_keys(net)
+        keys = obs_keys(net)
         stack = Stack([m], keys, [None])
         loss = SACLoss(m.actor, _qvalue(net, m), num_qvalue_nets=2, target_entropy="auto", delay_qvalue=True)
         loss.make_value_estimator(gamma=0.99)

@@ -6,7 +6,7 @@ from tensordict import TensorDict
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from lrprl.envs import make_env
-from lrprl.nets.builders import _obs_keys, build_actor_critic
+from lrprl.nets.builders import build_actor_critic, obs_keys
 from lrprl.sac.loss import METRICS, StackedSACLoss
 from lrprl.sac.member_state import export_policy, member_state
 
@@ -40,7 +40,7 @@ def test_the_stacked_loss_is_torchrls_sacloss(net):
     (actor, q1, q2), (other, o1, o2) = nets(env, net), nets(env, net)
     policy = [a.module[0].module for a in (actor, other)]
     loss = StackedSACLoss(
-        policy, [(q1.module, q2.module), (o1.module, o2.module)], _obs_keys(net), target_entropy=-6
+        policy, [(q1.module, q2.module), (o1.module, o2.module)], obs_keys(net), target_entropy=-6
     )
     loss.make_value_estimator(gamma=0.99)
     target, optimizer = (
@@ -105,7 +105,7 @@ def test_bf16_autocast_stays_close_to_fp32():
         loss = StackedSACLoss(
             [actor.module[0].module],
             [(q1.module, q2.module)],
-            _obs_keys("gn"),
+            obs_keys("gn"),
             target_entropy=-6,
             precision=precision,
         )

@@ -92,7 +92,7 @@ def gn_of(graph: EntityGraph, heads: dict[str, int], hidden) -> GraphNetwork:
     )
 
 
-def _obs_keys(net: str) -> list:
+def obs_keys(net: str) -> list:
     if net not in ("gn", "mlp"):
         raise ValueError(f"unknown net {net!r}; valid: gn, mlp")
     return GRAPH_KEYS if net == "gn" else ["observation"]
@@ -103,7 +103,7 @@ def build_actor(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), ml
 
     ``net="gn"`` reads the ``"graph"`` keys, ``net="mlp"`` reads ``"observation"``.
     """
-    keys, n_actions = _obs_keys(net), action_spec.shape[-1]
+    keys, n_actions = obs_keys(net), action_spec.shape[-1]
     policy = GNPolicy(graph, n_actions, hidden) if net == "gn" else MLPPolicy(graph.obs_dim, n_actions, mlp)
     return ProbabilisticActor(
         TensorDictModule(policy, in_keys=keys, out_keys=["loc", "scale"]),
@@ -117,7 +117,7 @@ def build_actor(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), ml
 
 def build_qvalue(net: str, graph: EntityGraph, action_spec, hidden=(256, 128), mlp=(256, 256)):
     """A Q ``TensorDictModule`` writing ``state_action_value`` (GN → 64-d global → MLP, or MLP)."""
-    keys, n_actions = _obs_keys(net), action_spec.shape[-1]
+    keys, n_actions = obs_keys(net), action_spec.shape[-1]
     q = (
         GNQValue(graph, n_actions, hidden, mlp=mlp)
         if net == "gn"

@@ -28,7 +28,7 @@ from tqdm import tqdm
 from lrprl import run
 from lrprl.config import check_one_shape, check_train, member_configs, resolve_device
 from lrprl.envs import env_kwargs
-from lrprl.nets.builders import _obs_keys as obs_keys_of
+from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
 from lrprl.sac.member import Member, open_member
@@ -74,9 +74,7 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
         members, errors = [], []
         for key, config, chash, run_dir in todo:  # one that cannot start fails alone
             try:
-                m = open_member(
-                    config, chash, run_dir, sources[key], device, on_eval_of(config), _stored_keys(keys)
-                )
+                m = open_member(config, chash, run_dir, sources[key], device, on_eval_of(config))
                 members.append((key, m))
             except Exception as e:
                 errors.append(e)
@@ -110,12 +108,6 @@ def _member_config(base: dict, key) -> dict:
     """Run ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
     setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
     return base | {"setting": setting, "seed": seed}
-
-
-def _stored_keys(obs_keys) -> list:
-    """What the replay buffer keeps of a step: the loss's inputs."""
-    obs = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
-    return [*obs, *[("next", *k) for k in obs], "action", ("next", "reward"), ("next", "terminated")]
 
 
 class Stack:
@@ -176,7 +168,7 @@ def _train_together(members: list[Member], keys, device) -> None:
             clock = [time.perf_counter(), first]
             while active:
                 before = active[0].progress.frames
-                stack, collection, active, frames = _batch(stack, collection, active, keys, device, clock)
+                stack, collection, active, frames = _batch(stack, collection, active, device, clock)
                 bar.update(frames - before)
     except BaseException as e:
         for m in members:
@@ -188,14 +180,14 @@ def _train_together(members: list[Member], keys, device) -> None:
             collection.shutdown()
 
 
-def _batch(stack: Stack, collection, active: list[Member], keys, device, clock):
+def _batch(stack: Stack, collection, active: list[Member], device, clock):
     """One batch of the loop: collect → store → update → evaluate / checkpoint. Returns
     ``(stack, collection, members still training, frames)``."""
     config = active[0].config
     budget = config["budget"]
     before = active[0].progress.frames
     for m, batch in zip(active, collection.collect(random=before < budget["init_random_frames"])):
-        m.store(batch.reshape(-1), _stored_keys(keys))
+        m.store(batch.reshape(-1), stack.loss.batch_keys)
     frames = active[0].progress.frames  # every member's: they move in lockstep
     if frames > budget["init_random_frames"]:
         stack, left = _updates(stack, active, max(1, round((frames - before) * config["sac"]["utd"])), device)
@@ -248,7 +240,7 @@ def _updates(stack: Stack, members: list[Member], n: int, device) -> tuple[Stack
         batches = []
         for m in members:
             with m.stream():  # the order SACLoss draws in: the batch, ε' (for a'), ε (for ã)
-                batch = m.buffer.sample().select(*_stored_keys(stack.loss.obs_keys))
+                batch = m.buffer.sample().select(*stack.loss.batch_keys)
                 batch["next", "noise"] = torch.empty(batch["action"].shape).normal_()
                 batch["noise"] = torch.empty(batch["action"].shape).normal_()
                 batches.append(batch)

@@ -39,6 +39,13 @@ LOSSES = ("loss_actor", "loss_qvalue", "loss_alpha")
 METRICS = (*LOSSES, "alpha", "entropy")
 
 
+def batch_keys(obs_keys, action="action", reward="reward", terminated="terminated") -> list:
+    """The keys SAC reads of a transition: the observation keys, the same under ``"next"``, the
+    action, and ``reward`` and ``terminated`` under ``"next"``."""
+    obs = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+    return [*obs, *[("next", *k) for k in obs], action, ("next", reward), ("next", terminated)]
+
+
 class StackedSACLoss(LossModule):
     """SAC for K agents: the policies' parameters ``[K, …]``, the twin critics' and their targets'
     ``[K, 2, …]``, ``log α`` ``[K]``. Input: a TensorDict of batch ``[K, B]`` with the
@@ -81,10 +88,15 @@ class StackedSACLoss(LossModule):
         return self.log_alpha.shape[0]
 
     @property
-    def in_keys(self) -> list:
-        keys = [*self.obs_keys, *[("next", *k) for k in self.obs_keys]]
+    def batch_keys(self) -> list:
+        """What the loss reads of a transition (:func:`batch_keys`; a replay buffer keeps these)."""
         t = self.tensor_keys
-        return [*keys, t.action, ("next", t.reward), ("next", t.terminated), t.noise, ("next", t.noise)]
+        return batch_keys(self.obs_keys, t.action, t.reward, t.terminated)
+
+    @property
+    def in_keys(self) -> list:
+        """:attr:`batch_keys` and the member's draws ε (``noise``) and ε' (``("next", "noise")``)."""
+        return [*self.batch_keys, self.tensor_keys.noise, ("next", self.tensor_keys.noise)]
 
     def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
         """TD(0) (SAC's target), ``gamma`` 0.99 unless given; other estimators are not offered."""

@@ -123,7 +123,7 @@ class Member:
         write_result(self.run_dir, self.result)
 
 
-def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval: list, keys: list) -> Member:
+def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval: list) -> Member:
     """Build a run as the seed decides (same seed → same networks, same envs), restore its
     newest readable checkpoint or start from ``source``, open its log. One that cannot start is
     recorded ``failed`` in its ``result.json``, with the reason, and the error raised."""
