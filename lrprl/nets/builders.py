@@ -1,7 +1,7 @@
 """Actor and critic ``TensorDictModule``s for SAC, graph (``gn``) or flat (``mlp``).
 
 Policy (paper §3): ``(μ, log σ) = f(s)``, ``log σ`` clamped to [-20, 2], ``a = tanh(μ + σ ξ)``,
-deterministic action ``tanh(μ)``. Q (twin, built by SACLoss): GN → 64-d global (no activation)
+deterministic action ``tanh(μ)``. Q (twin: two built per run): GN → 64-d global (no activation)
 → ``[·, a]`` → 256-256 ReLU → 1; the MLP baselines are 256-256 ReLU throughout.
 """
 

@@ -159,6 +159,8 @@ def _train_together(members: list[Member], keys, device) -> None:
         # where each env stands: a checkpoint's (an adapting run's saved state has networks only)
         resumed = [m.saved if m.saved and "env" in m.saved else None for m in active]
         collection = BatchedCollection(active, stack.loss, device, resumed)
+        for m in active:
+            m.saved = None  # restored into the stack and the envs: not kept beside them
         if active[0].progress.frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
             _evaluate(active, stack)  # the trained policy, unchanged, on the broken robot
         first = active[0].progress.frames
