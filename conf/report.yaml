@@ -8,6 +8,7 @@ defaults:
 sweeps: []
 relevance: null     # a relevance.json from lrprl-explain (importance bars and faithfulness)
 test: welch         # welch (per-seed final performance) | student_curves (the authors')
+correction: holm    # of each family of p-values: holm (family-wise error) | bh (false discovery rate) | none
 out: null           # default: <first sweep>/report
 
 hydra:   # lrprl writes only into `out`: nothing is created before the inputs are checked

@@ -169,11 +169,18 @@ class Test(Enum):
     student_curves = "student_curves"
 
 
+class Correction(Enum):
+    holm = "holm"  # Holm's step-down: the family-wise error rate
+    bh = "bh"  # Benjamini–Hochberg: the false discovery rate
+    none = "none"
+
+
 @dataclass
 class ReportConfig:
     sweeps: list[str] = field(default_factory=list)
     relevance: str | None = None
     test: Test = Test.welch
+    correction: Correction = Correction.holm  # of each family of p-values
     out: str | None = None
 
 

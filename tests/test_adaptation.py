@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 from helpers import TINY, config, train_run
@@ -158,9 +159,12 @@ def test_recovery_substitution_and_fault_faithfulness_on_fixed_numbers():
         rows.append(row(seed, "c", True, -10.0, -6.0, [0.5, 0.5], [0.5, 0.5]))
     summary = adaptation.summarise(rows)
     a = summary["joints"]["a"]
-    assert a["recovery"]["values"] == pytest.approx([(-7.0 + 0.1 * s + 15.0) / 10.0 for s in range(3)])
+    assert a["recovery"]["per_seed"] == pytest.approx([(-7.0 + 0.1 * s + 15.0) / 10.0 for s in range(3)])
+    assert a["recovery"]["mean"] == pytest.approx((-6.9 + 15.0) / 10.0)  # the ratio of the seed means
+    assert a["recovery"]["ci_low"] <= a["recovery"]["mean"] <= a["recovery"]["ci_high"]
     assert a["drop"]["mean"] == pytest.approx(2.0) and a["scratch"]["mean"] == pytest.approx(-12.0)
     assert a["entity_importance"]["p"][0] < 0.05  # entity 0 rose from 0.1 to 0.6 in every seed
+    assert a["entity_importance"]["p_adjusted"][0] >= a["entity_importance"]["p"][0]
     faith = summary["faithfulness"]  # healthy importance a 1.0, b 0.2, c 0.6 vs drops 2.0, 0.2, 1.0
     assert faith["items"] == ["a", "b", "c"] and faith["spearman"] == pytest.approx(1.0)
     assert adaptation.recovery(-5.0, -5.0, -4.0) != adaptation.recovery(
@@ -182,3 +186,20 @@ def test_an_ensemble_of_adapting_runs_starts_each_member_from_its_own_source(sou
     assert [e["return"] for e in out[1]["eval_curve"]] == pytest.approx(
         [e["return"] for e in alone["eval_curve"]], rel=1e-5
     )
+
+
+def test_recovery_agrees_in_sign_with_the_means_it_is_made_of():
+    """The reviewer's case: one seed whose fault cost almost nothing makes the mean of per-seed
+    ratios large and positive, while adapted is below broken on average."""
+    before, fault, adapted = [-5.0, -7.0, -9.0], [-5.1, -10.0, -12.0], [-4.0, -11.0, -13.0]
+    r = adaptation.recovery_of_means(before, fault, adapted)
+    assert np.mean(r["per_seed"]) > 3  # what the old headline averaged
+    assert r["mean"] == pytest.approx(
+        (np.mean(adapted) - np.mean(fault)) / (np.mean(before) - np.mean(fault))
+    )
+    assert r["mean"] < 0 and np.sign(r["mean"]) == np.sign(np.mean(adapted) - np.mean(fault))
+    free = adaptation.recovery_of_means([-5.0, -7.0, -9.0], [-4.9, -10.0, -12.0], adapted)
+    assert free["free"] == [0] and np.isnan(free["per_seed"][0])  # that seed lost nothing
+    same = adaptation.recovery_of_means([-5.0] * 3, [-9.0] * 3, [-7.0] * 3)
+    assert same["mean"] == same["ci_low"] == same["ci_high"] == pytest.approx(0.5)
+    assert np.isnan(adaptation.recovery_of_means(before[:2], fault[:2], adapted[:2])["ci_low"])  # n < 3

@@ -1,9 +1,11 @@
 """The run directory contract and collecting runs, on hand-made directories."""
 
 import json
+import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -221,3 +223,32 @@ def test_the_layout_has_one_owner_that_the_configs_and_the_trainer_use(tmp_path)
         ("standard", 2): in_layout,
         ("occlude:goal", 2): in_layout.parent.parent / "occlude-goal/seed2",
     }
+
+
+def test_the_report_adjusts_each_family_and_says_when_n_is_too_small(tmp_path):
+    from statsmodels.stats.multitest import multipletests
+
+    from lrprl.analysis.report import report
+    from lrprl.analysis.stats import welch_p
+
+    finals = {
+        "standard": [-4.0, -5.0, -6.0, -4.5],
+        "occlude:goal": [-10.0, -11.0, -12.0, -10.5],
+        "occlude:b": [-5.0, -6.5, -6.0, -4.0],
+        "occlude:a": [-5.0, -6.0],  # two seeds: no test
+    }
+    for setting, values in finals.items():
+        for seed, v in enumerate(values):
+            done_run(tmp_path / "sweep", seed, "" if setting == "standard" else setting, v)
+    full = report([tmp_path / "sweep"], tmp_path / "out")["fetch_reach_mlp"]["summary"]
+    s = full["settings"]
+    raw = [welch_p(finals[n], finals["standard"]) for n in ("occlude:b", "occlude:goal")]
+    assert [s[n]["p"] for n in ("occlude:b", "occlude:goal")] == pytest.approx(raw)
+    holm = multipletests(raw, method="holm")[1]  # a is no test, so the family is b and goal
+    assert [s[n]["p_adjusted"] for n in ("occlude:b", "occlude:goal")] == pytest.approx(holm)
+    assert math.isnan(s["occlude:a"]["p"]) and s["occlude:a"]["seeds_needed"] is None
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "| occlude:a | 2 |" in md and "n too small" in md.split("| occlude:a | 2 |")[1].splitlines()[0]
+    assert f"**{holm[1]:.3f}**" in md  # goal: significant after adjustment, in bold
+    matrix = np.array(full["tests"]["occlude"]["p_adjusted"], dtype=float)
+    assert np.allclose(matrix, matrix.T, equal_nan=True) and np.isnan(matrix[0, 1])  # a vs standard: no test

@@ -57,3 +57,60 @@ def test_rank_correlation_matches_scipy_and_has_a_bootstrap_interval():
     assert out["ci_low"] <= out["spearman"] <= out["ci_high"] and out["n"] == 7
     assert stats.rank_correlation(imp, drop, n_resamples=500) == out  # seeded
     assert math.isnan(stats.rank_correlation([1, 2], [2, 1])["spearman"])  # too few items
+
+
+def test_holm_and_bh_agree_with_statsmodels_and_nans_are_not_tests():
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(0)
+    for m in (1, 2, 5, 15):
+        p = rng.uniform(0, 0.2, m)
+        for ours, theirs in (("holm", "holm"), ("bh", "fdr_bh")):
+            np.testing.assert_allclose(stats.adjust(p, ours), multipletests(p, method=theirs)[1], rtol=1e-12)
+    matrix = np.array([[np.nan, 0.01, 0.04], [0.01, np.nan, 0.03], [0.04, 0.03, np.nan]])
+    adjusted = stats.adjust(matrix, "holm")
+    assert np.isnan(np.diag(adjusted)).all()
+    np.testing.assert_allclose(
+        adjusted[~np.isnan(matrix)], multipletests(matrix[~np.isnan(matrix)], method="holm")[1]
+    )
+    np.testing.assert_array_equal(stats.adjust([0.2, np.nan], "none"), [0.2, np.nan])
+    with pytest.raises(ValueError, match="valid: holm, bh, none"):
+        stats.adjust([0.1], "bonferonni")
+
+
+def test_hedges_g_and_its_interval_agree_with_statsmodels():
+    from statsmodels.stats.meta_analysis import effectsize_smd
+
+    a, b = [-3.1, -2.5, -4.0, -3.3, -2.9], [-6.0, -5.2, -7.1, -6.4]
+    g, lo, hi = stats.hedges_g(a, b)
+    smd, var = effectsize_smd(np.mean(a), np.std(a, ddof=1), 5, np.mean(b), np.std(b, ddof=1), 4)
+    assert g == pytest.approx(smd, rel=1e-9)
+    half = sps.norm.ppf(0.975) * math.sqrt(var)
+    assert (lo, hi) == (pytest.approx(smd - half, rel=1e-6), pytest.approx(smd + half, rel=1e-6))
+    assert math.isnan(stats.hedges_g([1.0, 2.0], b)[0])  # n too small
+
+
+def test_seeds_needed_reaches_the_power_a_simulation_of_welchs_test_finds():
+    a, b = [-3.0, -2.0, -4.5, -3.5], [-4.0, -5.5, -3.9, -5.0]
+    n = stats.seeds_needed(a, b)
+    assert n is not None and n > 2
+    rng = np.random.default_rng(1)
+    mu, sd = (np.mean(a), np.mean(b)), (np.std(a, ddof=1), np.std(b, ddof=1))
+
+    def simulated_power(k, trials=4000):
+        x = rng.normal(mu[0], sd[0], (trials, k))
+        y = rng.normal(mu[1], sd[1], (trials, k))
+        return (sps.ttest_ind(x, y, axis=1, equal_var=False).pvalue <= 0.05).mean()
+
+    assert simulated_power(n) >= 0.78 and simulated_power(n - 1) < 0.82
+    assert stats.seeds_needed(a, a) is None and stats.seeds_needed(a[:2], b) is None
+
+
+def test_the_permutation_p_of_spearman_is_the_exact_one():
+    import itertools
+
+    x, y = [0.1, 0.5, 0.3, 0.9, 0.7, 0.2], [0.0, 0.6, 0.1, 0.8, 0.9, 0.4]
+    rho = sps.spearmanr(x, y).statistic
+    perms = [sps.spearmanr(x, list(p)).statistic for p in itertools.permutations(y)]
+    exact = np.mean([abs(r) >= abs(rho) - 1e-12 for r in perms])
+    assert stats.rank_correlation(x, y)["spearman_permutation_p"] == pytest.approx(exact, abs=1e-9)

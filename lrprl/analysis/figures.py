@@ -94,7 +94,7 @@ def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str) -> None:
 
 def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
     """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
-    normalised final performance with 95 % CI, p-value matrix (p ≤ 0.05 marked)."""
+    normalised final performance with 95 % CI, the adjusted p-value matrix (p ≤ 0.05 marked)."""
     rows = [k for k in KINDS if k in summary["tests"]]
     if not rows:
         return
@@ -128,9 +128,9 @@ def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: 
             "relative to standard",
             color="C2",
         )
-        p_values(
-            p_ax, np.array(summary["tests"][kind]["p"]), items, f"p-values ({summary['method']}); * p ≤ 0.05"
-        )
+        test = summary["tests"][kind]
+        title = f"p-values ({summary['method']}, {test['correction']}-adjusted); * adjusted p ≤ 0.05"
+        p_values(p_ax, np.array(test["p_adjusted"], dtype=float), items, title)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

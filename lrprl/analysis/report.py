@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrprl.analysis import adaptation, stats
+from lrprl.analysis import adaptation, adaptation_report, stats
 from lrprl.analysis.collect import collect, write_csv
 from lrprl.analysis.figures import evaluation_figure, heatmap_figure
 from lrprl.setting import KINDS, Setting
@@ -30,8 +30,12 @@ def _robot_order(rows: list[dict]) -> dict[str, list[str]]:
     return {}
 
 
-def summarise(rows: list[dict], method: str = "welch") -> dict:
-    """Per setting statistics, p-value matrices and the expected-but-absent runs of one group."""
+def summarise(rows: list[dict], method: str = "welch", correction: str = "holm") -> dict:
+    """Per setting statistics, p-value matrices and the expected-but-absent runs of one group.
+
+    Each ablation kind's settings against standard are one family of tests, adjusted together
+    (``correction``), and so is each kind's pairwise matrix; every setting also gets Hedges' g
+    against standard with its CI and the seeds per group an 80 %-power test would need."""
     done = [r for r in rows if r["status"] == "done" and r["final_performance"] is not None]
     by_setting: dict[str, list[dict]] = defaultdict(list)
     for r in done:
@@ -62,8 +66,7 @@ def summarise(rows: list[dict], method: str = "welch") -> dict:
             ["standard", *(s for s in settings if s.startswith(kind + ":"))] if "standard" in settings else []
         )
         if len(names) > 1:
-            sub = {n: settings[n] for n in names}
-            groups[kind] = {"settings": names, "p": stats.p_matrix(sub, method).tolist()}
+            groups[kind] = stats.kind_tests({n: settings[n] for n in names}, method, correction)
     seeds = sorted({r["seed"] for r in rows if "seed" in r})
     present = {(r["setting"], r["seed"]) for r in rows if "setting" in r}
     all_settings = sorted({r["setting"] for r in rows if "setting" in r})
@@ -96,12 +99,29 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
     return out
 
 
+CORRECTION_NAMES = {"holm": "Holm", "bh": "Benjamini–Hochberg", "none": "none"}
+
+
+def _test_cells(s: dict) -> str:
+    """The test columns of a setting's row: g [CI], p, adjusted p (bold when significant), n."""
+    g, (lo, hi) = s["hedges_g"], s["hedges_g_ci"]
+    if math.isnan(s["p"]):
+        return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | n too small | n too small | — |"
+    adjusted = _fmt(s["p_adjusted"])
+    if s["p_adjusted"] <= stats.ALPHA:
+        adjusted = f"**{adjusted}**"
+    needed = s["seeds_needed"] if s["seeds_needed"] is not None else "—"
+    return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | {_fmt(s['p'])} | {adjusted} | {needed} |"
+
+
 def _fmt(x, digits=3):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dict:
+def report(sweeps, out: Path, relevance_path=None, method: str = "welch", correction: str = "holm") -> dict:
     """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``."""
+    if correction not in stats.CORRECTIONS:
+        raise ValueError(f"unknown correction {correction!r}; valid: {', '.join(stats.CORRECTIONS)}")
     rows = collect(sweeps)
     if not rows:
         raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
@@ -116,7 +136,9 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
         "# lrprl report",
         "",
         f"Sweeps: {', '.join(map(str, sweeps))}. Runs: {len(rows)} "
-        f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}.",
+        f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}; p-values adjusted per family "
+        f"({correction}: {CORRECTION_NAMES[correction]}), significance at adjusted p ≤ {stats.ALPHA}; "
+        f"no test below {stats.MIN_N} seeds per group.",
         "",
     ]
     if relevance is not None:
@@ -124,10 +146,12 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
     full = {}
     for (env, net), group in sorted(groups.items()):
         if any(r.get("init_from") for r in group):  # an adaptation sweep
-            full[f"{env}_{net}_adaptation"], section = _adaptation(group, relevance, env, net, out)
+            full[f"{env}_{net}_adaptation"], section = _adaptation(
+                group, relevance, env, net, out, correction
+            )
             md += section
             continue
-        summary = summarise(group, method)
+        summary = summarise(group, method, correction)
         rel = relevance if relevance is not None and relevance.get("env") == env else None
         faith = faithfulness(summary, rel)
         tag = f"{env}_{net}"
@@ -146,15 +170,15 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch") -> dic
     return full
 
 
-def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path):
+def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path, correction: str):
     """The fault-adaptation section (lrprl.analysis.adaptation) of one (env, net) group."""
     rel = relevance if relevance is not None and relevance.get("env") == env else None
-    summary = adaptation.summarise(group, rel)
+    summary = adaptation.summarise(group, rel, correction)
     entities = next((r["entities"] for r in group if r.get("entities")), [])
     actions = next((r["actions"] for r in group if r.get("actions")), [])
     tag, title = f"{env}_{net}", f"{env} ({net.upper()} agents): fault adaptation"
-    names = adaptation.figures(summary, entities, actions, out, tag, title)
-    md = adaptation.section(summary, entities, env, net, names)
+    names = adaptation_report.figures(summary, entities, actions, out, tag, title)
+    md = adaptation_report.section(summary, entities, env, net, names)
     problems = [r for r in group if r["status"] != "done"]
     if problems:
         md += ["Runs not in the statistics:", ""]
@@ -232,25 +256,28 @@ def _group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[s
     md = [
         f"## {env}, {net.upper()} agents",
         "",
-        "| setting | seeds | final performance (mean) | 95 % CI | relative to standard |",
-        "|---|---|---|---|---|",
+        "| setting | seeds | final performance (mean) | 95 % CI | relative to standard "
+        "| Hedges' g vs standard [95 % CI] | p | adjusted p | seeds for 80 % power |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summary["settings"].items():
         md.append(
-            f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} |"
+            f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} "
+            + ("| — | — | — | — |" if "p" not in s else _test_cells(s))
         )
-    md.append("")
-    for kind, test in summary["tests"].items():
-        md += [
-            f"p-values vs standard ({kind}): "
-            + ", ".join(f"{n} {_fmt(test['p'][0][i])}" for i, n in enumerate(test["settings"]) if i),
-            "",
-        ]
+    md += [
+        "",
+        "Bold: adjusted p ≤ 0.05 (settings against standard, one family per ablation kind). Seeds for 80 % "
+        "power: per group, for Welch's test of that setting alone at α = 0.05 if the observed means and "
+        "spreads were the truth (a corrected family needs more).",
+        "",
+    ]
     for kind, f in faith.items():
         what = f"{KINDS[kind].target} ({KINDS[kind].label})"  # e.g. "joint (blocking)"
         md += [
             f"Faithfulness per {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
-            f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
+            f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], permutation p = {_fmt(f['spearman_permutation_p'])}, "
+            f"n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
             "",
         ]
     if figure.exists():
