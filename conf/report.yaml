@@ -9,6 +9,7 @@ sweeps: []
 relevance: null     # a relevance.json from lrprl-explain (importance bars and faithfulness)
 test: welch         # welch (per-seed final performance) | student_curves (the authors')
 correction: holm    # of each family of p-values: holm (family-wise error) | bh (false discovery rate) | none
+alpha: 0.05         # significance level (adjusted p ≤ alpha) and the level of the seeds-needed figure
 out: null           # default: <first sweep>/report
 
 hydra:   # lrprl writes only into `out`: nothing is created before the inputs are checked

@@ -181,6 +181,7 @@ class ReportConfig:
     relevance: str | None = None
     test: Test = Test.welch
     correction: Correction = Correction.holm  # of each family of p-values
+    alpha: float = 0.05  # significance level of the adjusted p-values and of the seeds-needed figure
     out: str | None = None
 
 

@@ -169,6 +169,11 @@ BIN = __import__("os").path.dirname(__import__("sys").executable)
             "afile is a file, not a directory",
         ),
         ("lrprl-inspect", ["{tmp}/afile", "--csv", "{tmp}/nowhere/eval.csv"], "no such directory"),
+        (
+            "lrprl-report",
+            ["sweeps=[{tmp}/empty]", "alpha=1.5"],
+            "alpha=1.5: the significance level must be in (0, 1)",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message):

@@ -130,7 +130,9 @@ def _mean_ci(values) -> dict:
     return {"mean": m, "ci_low": lo, "ci_high": hi, "n": len(values), "values": list(values)}
 
 
-def summarise(rows: list[dict], relevance: dict | None = None, correction: str = "holm") -> dict:
+def summarise(
+    rows: list[dict], relevance: dict | None = None, correction: str = "holm", alpha: float = stats.ALPHA
+) -> dict:
     """Per broken joint: :func:`summarise_joint`, its p-values adjusted per family (module
     docstring); plus the fault-faithfulness score."""
     blocked = [r for r in rows if r.get("kind") == "block"]
@@ -146,6 +148,7 @@ def summarise(rows: list[dict], relevance: dict | None = None, correction: str =
     return {
         "joints": per_joint,
         "correction": correction,
+        "alpha": alpha,
         "faithfulness": _fault_faithfulness(per_joint, rows, relevance),
     }
 

@@ -74,7 +74,7 @@ def _importance_grid(summary: dict, entities: list[str], path: Path, title: str)
             top.bar(x - 0.2, change["before"], 0.4, label="right after the fault", color="C3")
             top.bar(x + 0.2, change["after"], 0.4, label="after adaptation", color="C2")
             for c, p in enumerate(change.get("p_adjusted", change["p"])):
-                if p <= stats.ALPHA:
+                if p <= summary.get("alpha", stats.ALPHA):
                     top.text(c, max(change["before"][c], change["after"][c]), "*", ha="center")
             top.set_xticks(x, [e.replace("_", " ") for e in entities], rotation=60, ha="right", fontsize=7)
             top.legend(fontsize=7)
@@ -86,7 +86,7 @@ def _importance_grid(summary: dict, entities: list[str], path: Path, title: str)
             bottom.set_xlabel("frames of adaptation")
             bottom.legend(fontsize=6)
         bottom.set_title("importance over adaptation")
-    fig.suptitle(title + " — * paired p ≤ 0.05")
+    fig.suptitle(title + f" — * adjusted paired p ≤ {summary.get('alpha', stats.ALPHA)}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -118,7 +118,7 @@ def section(summary: dict, entities: list[str], env: str, net: str, figure_names
     md += [
         "",
         "Substitution (entity importance right after the fault → after adaptation; paired t-test over seeds,",
-        "adjusted over every joint × entity, adjusted p ≤ 0.05):",
+        f"adjusted over every joint × entity, adjusted p ≤ {summary.get('alpha', stats.ALPHA)}):",
         "",
     ]
     md += _substitution(summary, entities)
@@ -155,7 +155,7 @@ def _substitution(summary: dict, entities: list[str]) -> list[str]:
             for e, b, a, p, q in zip(
                 entities, change["before"], change["after"], change["p"], change["p_adjusted"]
             )
-            if q <= stats.ALPHA
+            if q <= summary.get("alpha", stats.ALPHA)
         ]
         lines.append(
             f"- {j} broken: "

@@ -77,8 +77,8 @@ def importance_over_training_figure(frames, importances: np.ndarray, entities, p
     plt.close(fig)
 
 
-def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str) -> None:
-    """A pairwise p-value matrix, each cell written out, ``*`` where p ≤ 0.05."""
+def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str, alpha: float = 0.05) -> None:
+    """A pairwise p-value matrix, each cell written out, ``*`` where p ≤ ``alpha``."""
     im = ax.imshow(p, vmin=0, vmax=1, cmap="magma_r")
     ticks = [_label(n) for n in labels]
     ax.set_xticks(range(len(labels)), ticks, rotation=45, ha="right")
@@ -86,7 +86,7 @@ def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str) -> None:
     for i in range(len(labels)):
         for j in range(len(labels)):
             if i != j and not np.isnan(p[i, j]):
-                text = f"{p[i, j]:.2f}" + ("*" if p[i, j] <= 0.05 else "")
+                text = f"{p[i, j]:.2f}" + ("*" if p[i, j] <= alpha else "")
                 ax.text(j, i, text, ha="center", va="center", fontsize=7)
     ax.set_title(title)
     ax.figure.colorbar(im, ax=ax, fraction=0.046)
@@ -94,7 +94,7 @@ def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str) -> None:
 
 def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
     """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
-    normalised final performance with 95 % CI, the adjusted p-value matrix (p ≤ 0.05 marked)."""
+    normalised final performance with 95 % CI, the adjusted p-value matrix (p ≤ α marked)."""
     rows = [k for k in KINDS if k in summary["tests"]]
     if not rows:
         return
@@ -129,8 +129,9 @@ def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: 
             color="C2",
         )
         test = summary["tests"][kind]
-        title = f"p-values ({summary['method']}, {test['correction']}-adjusted); * adjusted p ≤ 0.05"
-        p_values(p_ax, np.array(test["p_adjusted"], dtype=float), items, title)
+        alpha = summary.get("alpha", 0.05)
+        title = f"p-values ({summary['method']}, {test['correction']}-adjusted); * adjusted p ≤ {alpha}"
+        p_values(p_ax, np.array(test["p_adjusted"], dtype=float), items, title, alpha)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -30,7 +30,9 @@ def _robot_order(rows: list[dict]) -> dict[str, list[str]]:
     return {}
 
 
-def summarise(rows: list[dict], method: str = "welch", correction: str = "holm") -> dict:
+def summarise(
+    rows: list[dict], method: str = "welch", correction: str = "holm", alpha: float = stats.ALPHA
+) -> dict:
     """Per setting statistics, p-value matrices and the expected-but-absent runs of one group.
 
     Each ablation kind's settings against standard are one family of tests, adjusted together
@@ -66,13 +68,20 @@ def summarise(rows: list[dict], method: str = "welch", correction: str = "holm")
             ["standard", *(s for s in settings if s.startswith(kind + ":"))] if "standard" in settings else []
         )
         if len(names) > 1:
-            groups[kind] = stats.kind_tests({n: settings[n] for n in names}, method, correction)
+            groups[kind] = stats.kind_tests({n: settings[n] for n in names}, method, correction, alpha)
     seeds = sorted({r["seed"] for r in rows if "seed" in r})
     present = {(r["setting"], r["seed"]) for r in rows if "setting" in r}
     all_settings = sorted({r["setting"] for r in rows if "setting" in r})
     absent = [f"{s} seed {k}" for s in all_settings for k in seeds if (s, k) not in present]
     problems = [r for r in rows if r["status"] != "done"]
-    return {"settings": settings, "tests": groups, "method": method, "absent": absent, "problems": problems}
+    return {
+        "settings": settings,
+        "tests": groups,
+        "method": method,
+        "alpha": alpha,
+        "absent": absent,
+        "problems": problems,
+    }
 
 
 def faithfulness(summary: dict, relevance: dict | None) -> dict:
@@ -102,13 +111,13 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
 CORRECTION_NAMES = {"holm": "Holm", "bh": "Benjamini–Hochberg", "none": "none"}
 
 
-def _test_cells(s: dict) -> str:
+def _test_cells(s: dict, alpha: float) -> str:
     """The test columns of a setting's row: g [CI], p, adjusted p (bold when significant), n."""
     g, (lo, hi) = s["hedges_g"], s["hedges_g_ci"]
     if math.isnan(s["p"]):
         return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | n too small | n too small | — |"
     adjusted = _fmt(s["p_adjusted"])
-    if s["p_adjusted"] <= stats.ALPHA:
+    if s["p_adjusted"] <= alpha:
         adjusted = f"**{adjusted}**"
     needed = s["seeds_needed"] if s["seeds_needed"] is not None else "—"
     return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | {_fmt(s['p'])} | {adjusted} | {needed} |"
@@ -118,10 +127,19 @@ def _fmt(x, digits=3):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def report(sweeps, out: Path, relevance_path=None, method: str = "welch", correction: str = "holm") -> dict:
+def report(
+    sweeps,
+    out: Path,
+    relevance_path=None,
+    method: str = "welch",
+    correction: str = "holm",
+    alpha: float = stats.ALPHA,
+) -> dict:
     """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``."""
     if correction not in stats.CORRECTIONS:
         raise ValueError(f"unknown correction {correction!r}; valid: {', '.join(stats.CORRECTIONS)}")
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha={alpha}: the significance level must be in (0, 1)")
     rows = collect(sweeps)
     if not rows:
         raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
@@ -137,7 +155,7 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch", correc
         "",
         f"Sweeps: {', '.join(map(str, sweeps))}. Runs: {len(rows)} "
         f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}; p-values adjusted per family "
-        f"({correction}: {CORRECTION_NAMES[correction]}), significance at adjusted p ≤ {stats.ALPHA}; "
+        f"({correction}: {CORRECTION_NAMES[correction]}), significance at adjusted p ≤ {alpha}; "
         f"no test below {stats.MIN_N} seeds per group.",
         "",
     ]
@@ -147,11 +165,11 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch", correc
     for (env, net), group in sorted(groups.items()):
         if any(r.get("init_from") for r in group):  # an adaptation sweep
             full[f"{env}_{net}_adaptation"], section = _adaptation(
-                group, relevance, env, net, out, correction
+                group, relevance, env, net, out, correction, alpha
             )
             md += section
             continue
-        summary = summarise(group, method, correction)
+        summary = summarise(group, method, correction, alpha)
         rel = relevance if relevance is not None and relevance.get("env") == env else None
         faith = faithfulness(summary, rel)
         tag = f"{env}_{net}"
@@ -170,10 +188,10 @@ def report(sweeps, out: Path, relevance_path=None, method: str = "welch", correc
     return full
 
 
-def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path, correction: str):
+def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path, correction: str, alpha: float):
     """The fault-adaptation section (lrprl.analysis.adaptation) of one (env, net) group."""
     rel = relevance if relevance is not None and relevance.get("env") == env else None
-    summary = adaptation.summarise(group, rel, correction)
+    summary = adaptation.summarise(group, rel, correction, alpha)
     entities = next((r["entities"] for r in group if r.get("entities")), [])
     actions = next((r["actions"] for r in group if r.get("actions")), [])
     tag, title = f"{env}_{net}", f"{env} ({net.upper()} agents): fault adaptation"
@@ -263,12 +281,12 @@ def _group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[s
     for name, s in summary["settings"].items():
         md.append(
             f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} "
-            + ("| — | — | — | — |" if "p" not in s else _test_cells(s))
+            + ("| — | — | — | — |" if "p" not in s else _test_cells(s, summary["alpha"]))
         )
     md += [
         "",
-        "Bold: adjusted p ≤ 0.05 (settings against standard, one family per ablation kind). Seeds for 80 % "
-        "power: per group, for Welch's test of that setting alone at α = 0.05 if the observed means and "
+        f"Bold: adjusted p ≤ {summary['alpha']} (settings against standard, one family per ablation kind). "
+        f"Seeds for 80 % power: per group, for Welch's test of that setting alone at α = {summary['alpha']} if the observed means and "
         "spreads were the truth (a corrected family needs more).",
         "",
     ]

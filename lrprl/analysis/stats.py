@@ -224,7 +224,7 @@ def _spearman(a, b, axis=-1):
     return (ra * rb).sum(axis) / np.sqrt((ra**2).sum(axis) * (rb**2).sum(axis))
 
 
-def kind_tests(settings: dict, method: str, correction: str) -> dict:
+def kind_tests(settings: dict, method: str, correction: str, alpha: float = ALPHA) -> dict:
     """One ablation kind's tests (its settings, standard first): the pairwise p-matrix, raw and
     adjusted as one family (its upper triangle); each setting against standard, raw and adjusted
     as another, with Hedges' g and the seeds needed, written into ``settings``."""
@@ -240,6 +240,6 @@ def kind_tests(settings: dict, method: str, correction: str) -> dict:
         g, lo, hi = hedges_g(finals, standard)
         settings[name].update(
             p=float(raw), p_adjusted=float(adjusted), hedges_g=g, hedges_g_ci=[lo, hi],
-            seeds_needed=seeds_needed(finals, standard),
+            seeds_needed=seeds_needed(finals, standard, alpha),
         )  # fmt: skip
     return {"settings": names, "p": p.tolist(), "p_adjusted": pairwise.tolist(), "correction": correction}

@@ -17,7 +17,7 @@ def main(cfg) -> None:
 
     with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):
         out = check_output_dir(report_dir(cfg.out, cfg.sweeps), "out")
-        full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name, cfg.correction.name)
+        full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name, cfg.correction.name, cfg.alpha)
     for tag, section in full.items():
         if tag.endswith("_adaptation"):
             _print_adaptation(tag, section)
