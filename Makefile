@@ -4,11 +4,12 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test test-fast run study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
 REPORT   := $(VENV)/bin/lrprl-report
+VIDEO    := $(VENV)/bin/lrprl-video
 LAUNCHER ?= local   # local (joblib, parallel on this machine) | slurm | basic (sequential)
 LAUNCH   := $(if $(filter basic,$(strip $(LAUNCHER))),,hydra/launcher=$(strip $(LAUNCHER)))
 
@@ -32,9 +33,10 @@ test-fast: $(STAMP)
 run: $(STAMP)
 	$(TRAIN) -m +experiment=demo_explanation $(LAUNCH)
 	$(EXPLAIN) runs=[multirun/demo_explanation] episodes=5
+	$(VIDEO) run=multirun/demo_explanation/fetch_reach/gn/standard/seed0 out=multirun/demo_explanation/video
 	-$(TRAIN) -m +experiment=demo_evaluation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
-	@echo "Report: multirun/demo_report/report.md (figures beside it)"
+	@echo "Report: multirun/demo_report/report.md (figures beside it); relevance on the robot: multirun/demo_explanation/video/"
 
 # The paper's FetchReach study at laptop scale (#12): about 2 hours on 2 cores. GN agents and
 # their explanation, the 80-run occlusion + blocking sweep in 3 packed ensembles, the report;
@@ -80,6 +82,11 @@ adaptation-walker2d: $(STAMP)
 	$(EXPLAIN) runs=[multirun/walker2d_explanation] episodes=20
 	-$(TRAIN) -m +experiment=walker2d_adaptation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/walker2d_adaptation] relevance=multirun/walker2d_explanation/explain/relevance.json
+
+# make video RUN=<run dir> [ACTION=all|<action>]: one episode, each entity coloured by its relevance
+video: $(STAMP)
+	@test -n "$(RUN)" || { echo "usage: make video RUN=<run directory> [ACTION=all|<action>]"; exit 2; }
+	$(VIDEO) run=$(RUN) $(if $(ACTION),action=$(ACTION))
 
 # make report SWEEP=multirun/x [RELEVANCE=multirun/y/explain/relevance.json]
 report: $(STAMP)

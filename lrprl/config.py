@@ -164,6 +164,18 @@ class ExplainConfig:
     torch_threads: int = 0
 
 
+@dataclass
+class VideoConfig:
+    run: str | None = None  # a trained run directory
+    action: str = "all"  # colour by one action's relevance, or all = the sum of |R| over actions
+    out: str | None = None  # default: <run>/video
+    height: int = 240
+    width: int = 320
+    fps: int = 20
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    seed_at: SeedAt = SeedAt.mean
+
+
 class Test(Enum):
     welch = "welch"
     student_curves = "student_curves"
@@ -305,4 +317,5 @@ def register() -> None:
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
     ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
     ConfigStore.instance().store(name="report_schema", node=ReportConfig)
+    ConfigStore.instance().store(name="video_schema", node=VideoConfig)
     register_resolvers()

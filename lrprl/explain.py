@@ -49,11 +49,15 @@ def load_policy(run_dir: Path, device="cpu"):
     )
     env.close()
     saved = checkpoint.load_state(ckpt)
-    if "actor" not in saved:
-        raise checkpoint.CheckpointError(
-            f"checkpoint {ckpt} was written by lrprl 0.1 (another layout); retrain the run"
+    if "actor" in saved:
+        actor.load_state_dict(saved["actor"])
+    elif "loss" in saved:  # lrprl 0.1: TorchRL SACLoss's state, the actor's under this prefix
+        prefix = "actor_network_params."
+        actor.load_state_dict(
+            {k.removeprefix(prefix): v for k, v in saved["loss"].items() if k.startswith(prefix)}
         )
-    actor.load_state_dict(saved["actor"])
+    else:
+        raise checkpoint.CheckpointError(f"checkpoint {ckpt} holds no policy")
     return actor.to(device), config, int(ckpt.name)
 
 

@@ -180,8 +180,15 @@ def test_a_checkpoint_of_lrprl_0_1_is_a_clear_error_not_a_wrong_resume(tmp_path)
     (tmp_path / "result.json").unlink()
     newest = checkpoint.latest(tmp_path / "checkpoints")
     state = torch.load(newest / "state.pt", weights_only=True)
-    old = {k: v for k, v in state.items() if k not in ("format", "sac", "actor")} | {"loss": state["sac"]}
+    loss = {f"actor_network_params.{k}": v for k, v in state["actor"].items()}  # SACLoss's naming
+    old = {k: v for k, v in state.items() if k not in ("format", "sac", "actor")} | {"loss": loss}
     for folder in (tmp_path / "checkpoints").glob("0*"):
         torch.save(old, folder / "state.pt")  # the 0.1 layout: SACLoss's state_dict under "loss"
     with pytest.raises(checkpoint.CheckpointError, match="written by lrprl 0.1"):
         train_run(cfg, tmp_path)
+    from lrprl.explain import load_policy
+    from lrprl.run import plain_config
+
+    (tmp_path / "result.json").write_text(json.dumps({"status": "done", "config": plain_config(cfg)}))
+    actor, _, _ = load_policy(tmp_path)  # a 0.1 run can still be explained (and rendered)
+    assert all(torch.equal(v, state["actor"][k]) for k, v in actor.state_dict().items())
