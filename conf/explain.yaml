@@ -1,4 +1,4 @@
-# lrprl-explain: LRP explanation of trained runs (Algorithm 1). Schema: lrprl/config.py (ExplainConfig).
+# lrprl-explain: LRP explanation of trained runs (Algorithm 1). Schema: lrprl/apps/schemas.py (ExplainConfig).
 #   lrprl-explain runs=[multirun/fetch_reach_explanation]   # every done run below a sweep
 #   lrprl-explain runs=[runs/fetch_reach/gn/standard/seed0] rule.name=zplus sign=abs
 defaults:

@@ -1,4 +1,4 @@
-# lrprl-report: the evaluation-phase report over sweeps. Schema: lrprl/config.py (ReportConfig).
+# lrprl-report: the evaluation-phase report over sweeps. Schema: lrprl/apps/schemas.py (ReportConfig).
 #   lrprl-report sweeps=[multirun/fetch_reach_evaluation] relevance=multirun/fetch_reach_explanation/explain/relevance.json
 defaults:
   - report_schema

@@ -1,4 +1,4 @@
-# lrprl-train: one SAC run. Schema: lrprl/config.py (TrainConfig); bad overrides fail before training.
+# lrprl-train: SAC runs (one, an ensemble or a pack). Schema: lrprl/config.py (TrainConfig); bad overrides fail before training.
 defaults:
   - train_schema
   - env: fetch_reach

@@ -1,5 +1,5 @@
 # lrprl-video: one episode of a trained run, each entity coloured by its LRP relevance at each step.
-# Schema: lrprl/config.py (VideoConfig).
+# Schema: lrprl/apps/schemas.py (VideoConfig).
 #   lrprl-video run=runs/fetch_reach/gn/standard/seed0                 # -> <run>/video/episode.mp4, .gif, timeline.png, episode.mcap
 #   lrprl-video run=runs/walker2d/gn/standard/seed0 action=foot out=foot_video
 defaults:

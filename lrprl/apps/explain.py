@@ -6,8 +6,9 @@ import hydra
 from omegaconf import OmegaConf
 
 from lrprl.apps import check_output_dir, one_line_errors
+from lrprl.apps.schemas import explain_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import explain_dir, register
+from lrprl.config import register
 
 register()
 

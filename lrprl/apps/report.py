@@ -5,8 +5,9 @@ from __future__ import annotations
 import hydra
 
 from lrprl.apps import check_output_dir, one_line_errors
+from lrprl.apps.schemas import report_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import register, report_dir
+from lrprl.config import register
 
 register()
 
