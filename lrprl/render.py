@@ -156,6 +156,20 @@ def colours_at(values: np.ndarray, observed: list[str], everyone: list[str]) -> 
     return out
 
 
+def paint_episode(env, robot: str, full, poses, values, height: int, width: int) -> list[np.ndarray]:
+    """Each pose drawn with its step's entity colours (:func:`colours_at`)."""
+    graph, base = env.entity_graph, snapshot._gym_env(env).unwrapped
+    painter = Painter(base.model, base.data, robot, height, width)
+    geoms = entity_geoms(base.model, graph, full)
+    try:
+        return [
+            painter.paint(p, colours_at(v, list(graph.entities), list(full.entities)), geoms)
+            for p, v in zip(poses, values)
+        ]
+    finally:
+        painter.close()
+
+
 def render_episode(
     run_dir,
     out,
@@ -180,16 +194,7 @@ def render_episode(
         states
     ).entities
     values = step_values(r, list(graph.action_names), action)
-    base = snapshot._gym_env(env).unwrapped
-    painter = Painter(base.model, base.data, config["env"]["name"], height, width)
-    geoms = entity_geoms(base.model, graph, full)
-    try:
-        images = [
-            painter.paint(p, colours_at(v, list(graph.entities), list(full.entities)), geoms)
-            for p, v in zip(poses, values)
-        ]
-    finally:
-        painter.close()
+    images = paint_episode(env, config["env"]["name"], full, poses, values, height, width)
     rewards = states["next", "reward"].squeeze(-1).numpy()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -120,3 +120,17 @@ def test_a_bad_action_or_run_is_one_line(occluded_run, tmp_path):
         )
         assert proc.returncode == 1 and message in proc.stderr.strip().splitlines()[-1], proc.stderr
     assert not (tmp_path / "v").exists()
+
+
+def test_walker2d_renders_too(tmp_path):
+    from lrprl.render import render_episode
+
+    run_dir = tmp_path / "walker"
+    train_run(config("env=walker2d", "net=gn", "budget.total_frames=200", "budget.eval_every=200"), run_dir)
+    try:
+        info = render_episode(run_dir, tmp_path / "video", action="foot", height=120, width=160)
+    except NoRenderer as e:
+        pytest.skip(str(e))
+    frames = iio.imread(tmp_path / "video" / "episode.gif", index=None)
+    assert len(frames) == info["steps"] > 1 and frames.shape[1:3] == (120, 160 + 18)  # + the colour bar
+    assert len(read_log(tmp_path / "video" / "episode.mcap").topic("/relevance/step")) == info["steps"]

@@ -18,7 +18,8 @@ import numpy as np
 
 from lrprl.analysis import adaptation, adaptation_report, stats
 from lrprl.analysis.collect import collect, write_csv
-from lrprl.analysis.figures import evaluation_figure, heatmap_figure
+from lrprl.analysis.figures import evaluation_figure
+from lrprl.analysis.sections import CORRECTION_NAMES, explanation_section, group_section
 from lrprl.setting import KINDS, Setting
 
 
@@ -47,21 +48,7 @@ def summarise(
     settings = {}
     order = _robot_order(rows)
     for name, runs in sorted(by_setting.items(), key=lambda kv: Setting.parse(kv[0]).order(order)):
-        finals = [r["final_performance"] for r in runs]
-        m, lo, hi = stats.mean_ci(finals)
-        curves = [r["eval_curve"] for r in runs if r.get("eval_curve")]
-        n = min(map(len, curves)) if curves else 0
-        settings[name] = {
-            "n": len(finals),
-            "seeds": sorted(r["seed"] for r in runs),
-            "mean": m,
-            "ci_low": lo,
-            "ci_high": hi,
-            "normalised": stats.normalised(m, std_mean),
-            "normalised_ci": [stats.normalised(lo, std_mean), stats.normalised(hi, std_mean)],
-            "finals": finals,
-            "curve": np.mean([c[:n] for c in curves], 0).tolist() if n else [],
-        }
+        settings[name] = _setting_stats(runs, std_mean)
     groups = {}
     for kind in KINDS:
         names = (
@@ -81,6 +68,25 @@ def summarise(
         "alpha": alpha,
         "absent": absent,
         "problems": problems,
+    }
+
+
+def _setting_stats(runs: list[dict], std_mean: float) -> dict:
+    """One setting's seeds: final performance mean, CI, relative to standard, its mean curve."""
+    finals = [r["final_performance"] for r in runs]
+    m, lo, hi = stats.mean_ci(finals)
+    curves = [r["eval_curve"] for r in runs if r.get("eval_curve")]
+    n = min(map(len, curves)) if curves else 0
+    return {
+        "n": len(finals),
+        "seeds": sorted(r["seed"] for r in runs),
+        "mean": m,
+        "ci_low": lo,
+        "ci_high": hi,
+        "normalised": stats.normalised(m, std_mean),
+        "normalised_ci": [stats.normalised(lo, std_mean), stats.normalised(hi, std_mean)],
+        "finals": finals,
+        "curve": np.mean([c[:n] for c in curves], 0).tolist() if n else [],
     }
 
 
@@ -106,25 +112,6 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
                 **corr,
             }
     return out
-
-
-CORRECTION_NAMES = {"holm": "Holm", "bh": "Benjamini–Hochberg", "none": "none"}
-
-
-def _test_cells(s: dict, alpha: float) -> str:
-    """The test columns of a setting's row: g [CI], p, adjusted p (bold when significant), n."""
-    g, (lo, hi) = s["hedges_g"], s["hedges_g_ci"]
-    if math.isnan(s["p"]):
-        return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | n too small | n too small | — |"
-    adjusted = _fmt(s["p_adjusted"])
-    if s["p_adjusted"] <= alpha:
-        adjusted = f"**{adjusted}**"
-    needed = s["seeds_needed"] if s["seeds_needed"] is not None else "—"
-    return f"| {_fmt(g, 2)} [{_fmt(lo, 2)}, {_fmt(hi, 2)}] | {_fmt(s['p'])} | {adjusted} | {needed} |"
-
-
-def _fmt(x, digits=3):
-    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
 def report(
@@ -160,7 +147,7 @@ def report(
         "",
     ]
     if relevance is not None:
-        md += _explanation_section(relevance, relevance_path, out)
+        md += explanation_section(relevance, relevance_path, out)
     full = {}
     for (env, net), group in sorted(groups.items()):
         if any(r.get("init_from") for r in group):  # an adaptation sweep
@@ -169,23 +156,33 @@ def report(
             )
             md += section
             continue
-        summary = summarise(group, method, correction, alpha)
-        rel = relevance if relevance is not None and relevance.get("env") == env else None
-        faith = faithfulness(summary, rel)
-        tag = f"{env}_{net}"
-        evaluation_figure(summary, rel, out / f"evaluation_{tag}.png", f"{env} ({net.upper()} agents)")
-        full[tag] = {
-            "summary": {k: v for k, v in summary.items() if k != "problems"},
-            "faithfulness": faith,
-            "problems": [
-                {k: p.get(k) for k in ("run_dir", "setting", "seed", "status", "error")}
-                for p in summary["problems"]
-            ],
-        }
-        md += _group_section(env, net, summary, faith, out / f"evaluation_{tag}.png")
+        full[f"{env}_{net}"], section = _evaluation(
+            group, relevance, env, net, out, method, correction, alpha
+        )
+        md += section
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full
+
+
+def _evaluation(
+    group: list[dict], relevance, env: str, net: str, out: Path, method: str, correction: str, alpha: float
+):
+    """The evaluation section of one (env, net) group: its statistics, figure and markdown."""
+    summary = summarise(group, method, correction, alpha)
+    rel = relevance if relevance is not None and relevance.get("env") == env else None
+    faith = faithfulness(summary, rel)
+    figure = out / f"evaluation_{env}_{net}.png"
+    evaluation_figure(summary, rel, figure, f"{env} ({net.upper()} agents)")
+    problems = [
+        {k: p.get(k) for k in ("run_dir", "setting", "seed", "status", "error")} for p in summary["problems"]
+    ]
+    full = {
+        "summary": {k: v for k, v in summary.items() if k != "problems"},
+        "faithfulness": faith,
+        "problems": problems,
+    }
+    return full, group_section(env, net, summary, faith, figure)
 
 
 def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path, correction: str, alpha: float):
@@ -222,90 +219,3 @@ def _read_relevance(path, envs: set) -> dict:
             f"relevance={path} explains {env}, but the sweeps hold {', '.join(sorted(map(str, envs)))}"
         )
     return relevance
-
-
-def _explanation_section(relevance: dict, relevance_path, out: Path) -> list[str]:
-    """Figure 1 from ``relevance.json``, and its report.md section."""
-    heatmap_figure(
-        np.array(relevance["heatmap"]),
-        relevance["actions"],
-        relevance["entities"],
-        out / "heatmap.png",
-        f"{relevance['env']} {relevance['net'].upper()}: LRP relevance (Figure 1)",
-    )
-    return [
-        "## Explanation (Figure 1)",
-        "",
-        f"From `{relevance_path}` ({len(relevance['per_run'])} seeds × {relevance['episodes']} episodes).",
-        "",
-        "![heatmap](heatmap.png)",
-        "",
-        *_relevance_tables(relevance),
-    ]
-
-
-def _relevance_tables(relevance: dict) -> list[str]:
-    """The heatmap's numbers (action × entity, each row scaled to its maximum |relevance|), the
-    row's largest entity, and the entity and joint importances the faithfulness scores rank."""
-    entities, actions = relevance["entities"], relevance["actions"]
-    md = [
-        "| action \\ entity | " + " | ".join(entities) + " | highest |",
-        "|---" * (len(entities) + 2) + "|",
-    ]
-    for action, row in zip(actions, relevance["heatmap"]):
-        md.append(
-            f"| {action} | " + " | ".join(f"{x:.2f}" for x in row) + f" | {entities[int(np.argmax(row))]} |"
-        )
-    md += [
-        "",
-        "Entity importance: "
-        + ", ".join(f"{e} {x:.2f}" for e, x in zip(entities, relevance["entity_importance"])),
-        "",
-        "Joint importance: "
-        + ", ".join(f"{j} {x:.2f}" for j, x in zip(actions, relevance["joint_importance"])),
-        "",
-    ]
-    return md
-
-
-def _group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[str]:
-    """report.md's section of one (env, net) group: the settings table, p-values, faithfulness,
-    the figure and the runs left out."""
-    md = [
-        f"## {env}, {net.upper()} agents",
-        "",
-        "| setting | seeds | final performance (mean) | 95 % CI | relative to standard "
-        "| Hedges' g vs standard [95 % CI] | p | adjusted p | seeds for 80 % power |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, s in summary["settings"].items():
-        md.append(
-            f"| {name} | {s['n']} | {_fmt(s['mean'])} | [{_fmt(s['ci_low'])}, {_fmt(s['ci_high'])}] | {_fmt(s['normalised'])} "
-            + ("| — | — | — | — |" if "p" not in s else _test_cells(s, summary["alpha"]))
-        )
-    md += [
-        "",
-        f"Bold: adjusted p ≤ {summary['alpha']} (settings against standard, one family per ablation kind). "
-        f"Seeds for 80 % power: per group, for Welch's test of that setting alone at α = {summary['alpha']} if the observed means and "
-        "spreads were the truth (a corrected family needs more).",
-        "",
-    ]
-    for kind, f in faith.items():
-        what = f"{KINDS[kind].target} ({KINDS[kind].label})"  # e.g. "joint (blocking)"
-        md += [
-            f"Faithfulness per {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
-            f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], permutation p = {_fmt(f['spearman_permutation_p'])}, "
-            f"n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
-            "",
-        ]
-    if figure.exists():
-        md += [f"![evaluation]({figure.name})", ""]
-    if summary["problems"] or summary["absent"]:
-        md += ["Runs not in the statistics:", ""]
-        md += [
-            f"- {p.get('setting', '?')} seed {p.get('seed', '?')}: **{p['status']}** — {p.get('error') or ''} (`{p['run_dir']}`)"
-            for p in summary["problems"]
-        ]
-        md += [f"- {a}: **absent** (no job directory)" for a in summary["absent"]]
-        md.append("")
-    return md
