@@ -16,6 +16,7 @@ in groups of equal frame count.
 
 from __future__ import annotations
 
+import copy
 import time
 from contextlib import ExitStack
 from itertools import groupby
@@ -107,7 +108,7 @@ def _claim(run_dirs: dict, configs: dict, held: ExitStack) -> tuple[dict, list]:
 def _member_config(base: dict, key) -> dict:
     """Run ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
     setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
-    return base | {"setting": setting, "seed": seed}
+    return copy.deepcopy(base) | {"setting": setting, "seed": seed}  # (no nested dict shared by two runs)
 
 
 class Stack:
