@@ -239,11 +239,12 @@ def _updates(stack: Stack, members: list[Member], n: int, device) -> tuple[Stack
     """``n`` stacked SAC steps: ``(stack, members still training)``. A member whose loss is not
     finite is finished ``diverged`` (its last checkpoint kept); its mates take the same step
     in a stack without it, as they would have with it."""
+    keys = stack.loss.batch_keys  # (the same for a stack rebuilt without a diverged member)
     for _ in range(n):
         batches = []
         for m in members:
             with m.stream():  # the order SACLoss draws in: the batch, ε' (for a'), ε (for ã)
-                batch = m.buffer.sample().select(*stack.loss.batch_keys)
+                batch = m.buffer.sample().select(*keys)
                 batch["next", "noise"] = torch.empty(batch["action"].shape).normal_()
                 batch["noise"] = torch.empty(batch["action"].shape).normal_()
                 batches.append(batch)
