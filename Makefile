@@ -4,14 +4,16 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: slurm-up slurm-down install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
 REPORT   := $(VENV)/bin/lrprl-report
 VIDEO    := $(VENV)/bin/lrprl-video
 LAUNCHER ?= local   # local (joblib, parallel on this machine) | slurm | basic (sequential)
-LAUNCH   := $(if $(filter basic,$(strip $(LAUNCHER))),,hydra/launcher=$(strip $(LAUNCHER)))
+LAUNCH   := $(if $(filter basic,$(strip $(LAUNCHER))),,hydra/launcher=$(strip $(LAUNCHER))) $(ARGS)
+ARGS     ?=         # extra overrides for every lrprl-train of a target, e.g. ARGS="budget=smoke"
+SLURM_DIR ?= /tmp/lrprl-slurm
 
 install: $(STAMP)
 
@@ -22,6 +24,13 @@ $(STAMP): pyproject.toml constraints.txt
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# A one-node SLURM cluster on this machine (root; installs Debian's packages where missing)
+slurm-up:
+	bash tests/slurm/cluster.sh up $(SLURM_DIR)
+
+slurm-down:
+	bash tests/slurm/cluster.sh down $(SLURM_DIR)
 
 # the unit tests only (no training): under a minute on 2 cores
 test-fast: $(STAMP)

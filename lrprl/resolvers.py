@@ -1,5 +1,6 @@
 """The ``${lrprl.*}`` resolvers the files in ``conf/`` use: where a run lives, and the sweepers'
-lists of settings and seeds. Each returns a string Hydra interpolates."""
+lists of settings and seeds, and the memory a scheduler gives a job. Each returns a value Hydra
+interpolates."""
 
 from __future__ import annotations
 
@@ -60,6 +61,18 @@ def seed_starts(n_seeds: int, size: int) -> str:
     return f"range(0,{n_seeds},{size})"
 
 
+def job_mem_gb(base_gb: float = 2.0, per_run_gb: float = 0.25, *, _root_) -> int:
+    """``${lrprl.job_mem_gb:}``: the memory a scheduler should give the job being composed
+    (:func:`lrprl.resources.job_mem_gb`: its runs' replay buffers, measured, and a base)."""
+    from omegaconf import OmegaConf
+
+    from lrprl.resources import job_mem_gb as mem
+
+    keys = ("env", "net", "sac", "ensemble")
+    config = {k: OmegaConf.to_container(_root_[k], resolve=True, enum_to_str=True) for k in keys}
+    return mem(config, float(base_gb), float(per_run_gb))
+
+
 def register_resolvers() -> None:
     from omegaconf import OmegaConf
 
@@ -67,3 +80,4 @@ def register_resolvers() -> None:
     OmegaConf.register_new_resolver("lrprl.all_settings", all_settings, replace=True)
     OmegaConf.register_new_resolver("lrprl.seed_starts", seed_starts, replace=True)
     OmegaConf.register_new_resolver("lrprl.setting_packs", setting_packs, replace=True)
+    OmegaConf.register_new_resolver("lrprl.job_mem_gb", job_mem_gb, replace=True)

@@ -3,7 +3,7 @@ sweep validator read it).
 
 ::
 
-    <run>/result.json    status (running | done | diverged | failed), final_performance,
+    <run>/result.json    status (running | done | diverged | failed | preempted | terminated), final_performance,
                          final_success, eval_curve, frames, config_hash, config, and the robot's
                          entity and action names in the paper's order
     <run>/run.mcap       the MCAP log (lrprl.mcap_log)

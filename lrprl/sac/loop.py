@@ -7,7 +7,8 @@
                   batch and draws ε', ε from its own stream; one :class:`StackedSACLoss`
                   step (Adam) and TorchRL's ``SoftUpdate`` of the target critics
         evaluate  every ``eval_every`` frames and at the end (:meth:`Member.evaluate`)
-        checkpoint every ``checkpoint_every`` frames and at the end (:meth:`Member.save`)
+        checkpoint every ``checkpoint_every`` frames and at the end (:meth:`Member.save`),
+                  and at once when the scheduler warns of a preemption (:mod:`lrprl.preemption`)
 
 A member whose loss is not finite is recorded ``diverged`` and leaves the stack; the others go
 on as they would have. Done runs are not retrained; members resumed at different frames train
@@ -30,6 +31,7 @@ from lrprl import run
 from lrprl.config import check_one_shape, check_train, member_configs, resolve_device
 from lrprl.envs import env_kwargs
 from lrprl.nets.builders import obs_keys as obs_keys_of
+from lrprl.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
 from lrprl.sac.member import Member, open_member
@@ -38,6 +40,11 @@ from lrprl.sac.member_state import export_policy, load_member_sac, load_moments,
 
 class DivergedError(FloatingPointError):
     pass
+
+
+class Preempted(Exception):
+    """A scheduler's signal arrived (:mod:`lrprl.preemption`); every member is checkpointed and
+    recorded with the signal's status."""
 
 
 def train_job(cfg, job_dir, on_eval_of=lambda config: []) -> dict:
@@ -70,7 +77,7 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
     for key, config in configs.items():  # every member's directory, read only: a conflict stops all
         run.check(Path(run_dirs[key]), run.config_hash(config))
     keys = obs_keys_of(base["net"]["kind"])
-    with ExitStack() as held:
+    with Deferred() as preemption, ExitStack() as held:
         results, todo = _claim(run_dirs, configs, held)
         members, errors = [], []
         for key, config, chash, run_dir in todo:  # one that cannot start fails alone
@@ -81,9 +88,16 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
                 errors.append(e)
                 results[key] = run.read_result(run_dir)
         by_frames = sorted((m for _, m in members), key=lambda m: m.progress.frames)
-        for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
-            _train_together(list(group), keys, device)
+        try:
+            for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
+                _train_together(list(group), keys, device, preemption)
+        except Preempted as e:
+            for m in by_frames:  # the groups not reached: at their checkpoints already
+                if m.result["status"] == "running":
+                    m.finish(preemption.status(), str(e))
         results.update({key: m.result for key, m in members})
+    if preemption.caught:  # the locks released: now requeue (submitit) or terminate
+        preemption.hand_over()
     if errors:  # the job fails as a lone run would, after its other members have trained
         raise errors[0]
     return {key: results[key] for key in run_dirs}
@@ -144,7 +158,7 @@ class Stack:
         self.target.step()
 
 
-def _train_together(members: list[Member], keys, device) -> None:
+def _train_together(members: list[Member], keys, device, preemption=None) -> None:
     """Members at the same frame count, in lockstep (module docstring)."""
     config = members[0].config
     budget = config["budget"]
@@ -173,6 +187,14 @@ def _train_together(members: list[Member], keys, device) -> None:
                 before = active[0].progress.frames
                 stack, collection, active, frames = _batch(stack, collection, active, device, clock)
                 bar.update(frames - before)
+                if active and preemption is not None and preemption.pending():
+                    _checkpoint(active, stack, collection)
+                    reason = f"{preemption.describe()} at frame {frames}: checkpointed; relaunch to resume"
+                    for m in active:
+                        m.finish(preemption.status(), reason)
+                    raise Preempted(reason)
+    except Preempted:
+        raise
     except BaseException as e:
         for m in members:
             if m.result["status"] == "running":
@@ -226,9 +248,13 @@ def _end_of_batch(members: list[Member], stack: Stack, collection, before: int, 
     for m in members:
         m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
     if _crossed(before, frames, budget["checkpoint_every"]) or end:
-        for k, m in enumerate(members):
-            export_policy(stack.loss, k, m.policy_net)
-            m.save(member_state(stack.loss, stack.optimizer, k) | collection.state(k))
+        _checkpoint(members, stack, collection)
+
+
+def _checkpoint(members: list[Member], stack: Stack, collection) -> None:
+    for k, m in enumerate(members):
+        export_policy(stack.loss, k, m.policy_net)
+        m.save(member_state(stack.loss, stack.optimizer, k) | collection.state(k))
 
 
 def _crossed(before: int, after: int, every: int) -> bool:

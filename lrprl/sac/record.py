@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import torch
 from omegaconf import OmegaConf
 
 from lrprl import run
@@ -44,6 +46,7 @@ def new_result(config: dict, chash: str, source) -> dict:
     """A run's ``result.json`` while it trains; ``source``: the ``(run_dir, result)`` it adapts."""
     graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
     result = {"status": "running", "config_hash": chash, "config": config}
+    result["host"] = {"torch_threads": torch.get_num_threads(), "slurm_job": os.environ.get("SLURM_JOB_ID")}
     result.update(entities=list(graph.entities), actions=list(graph.action_names))
     if source is not None:
         result["init_from"] = provenance(*source)

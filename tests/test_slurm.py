@@ -1,0 +1,220 @@
+"""Sweeps on a real SLURM cluster (tests/slurm/cluster.sh: slurmctld, slurmd, slurmdbd + MariaDB,
+munge on this machine): submit, preempt, requeue, reach the time limit, cancel, resume bit for bit.
+
+They run where the cluster can start: as root with SLURM installed, or with ``LRPRL_SLURM=install``
+(what ``.ci/run`` sets), which lets the cluster script install Debian's packages. Elsewhere they skip
+with the reason; ``LRPRL_SLURM=required`` turns a skip into a failure.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers import TINY
+
+pytestmark = pytest.mark.slurm
+
+BIN = os.path.dirname(sys.executable)
+CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
+SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
+SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
+SHORT = ["sac.utd=0.25", "budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
+# ~50 s alone: it reaches the time limit (1 min), SLURM's warning `signal_delay_s` = 55 s ahead
+# arriving 5-35 s after the start (SLURM checks the limits every 30 s)
+LONG = ["sac.utd=0.25", "budget.total_frames=16000", "budget.eval_every=4000", "budget.checkpoint_every=2000"]
+
+
+def _why_not() -> str:
+    if sys.platform != "linux" or os.geteuid() != 0:
+        return "the local SLURM cluster needs root on Linux (slurmd starts jobs as their users)"
+    if not shutil.which("sbatch") and os.environ.get("LRPRL_SLURM") not in ("install", "required"):
+        return "SLURM is not installed (tests/slurm/cluster.sh up DIR installs it; or LRPRL_SLURM=install)"
+    if not shutil.which("sbatch") and not shutil.which("apt-get"):
+        return "SLURM is not installed and there is no apt-get to install it"
+    return ""
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    why = _why_not()
+    if why:
+        (pytest.fail if os.environ.get("LRPRL_SLURM") == "required" else pytest.skip)(why)
+    home = tmp_path_factory.mktemp("slurm")
+    env = os.environ | {"SLURM_CPUS": "4"}
+    up = subprocess.run(["bash", CLUSTER, "up", home], capture_output=True, text=True, timeout=600, env=env)
+    if up.returncode:
+        logs = "".join(p.read_text()[-1500:] for p in sorted((home / "log").glob("*")) if p.is_file())
+        pytest.fail(f"the cluster did not start: {up.stderr[-2000:]}\n{logs}")
+    yield os.environ | {"SLURM_CONF": str(home / "slurm.conf")}
+    subprocess.run(["bash", CLUSTER, "down", home], timeout=120)
+
+
+def launch(env, sweep_dir, *overrides) -> subprocess.Popen:
+    cmd = [f"{BIN}/lrprl-train", "-m", *SWEEP, *SLURM, *overrides, f"hydra.sweep.dir={sweep_dir}"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+
+
+def reference(run_dir, *overrides) -> subprocess.Popen:
+    """The same run trained here, uninterrupted (``lrprl-train``, one thread, as the jobs)."""
+    cmd = [f"{BIN}/lrprl-train", *SWEEP, *overrides, f"hydra.run.dir={run_dir}"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def finish(proc, timeout=400) -> str:
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+def slurm(env, *cmd) -> str:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=30, env=env, check=True).stdout
+
+
+def result(run_dir) -> dict:
+    return json.loads((Path(run_dir) / "result.json").read_text())
+
+
+def job_of(sweep, index: int, run_dir, timeout=180) -> str:
+    """The array task ``<array>_<index>`` of the sweep (Hydra's job ``index``), once it has
+    written its first checkpoint of ``run_dir``."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        tasks = list(sweep.glob(f".submitit/*_{index}"))
+        if tasks and list((Path(run_dir) / "checkpoints").glob("0*")):
+            return tasks[0].name
+        time.sleep(0.2)
+    raise AssertionError(f"{run_dir} wrote no checkpoint within {timeout}s")
+
+
+def drained(env, timeout=300):
+    """Wait until the cluster runs no job (a failed job's mates go on after the launcher exits)."""
+    deadline = time.time() + timeout
+    while slurm(env, "squeue", "-h").strip():
+        assert time.time() < deadline, slurm(env, "squeue")
+        time.sleep(0.5)
+
+
+def same_run(a: dict, b: dict):
+    assert a["status"] == b["status"] == "done"
+    assert a["eval_curve"] == b["eval_curve"]
+    assert a["final_performance"] == b["final_performance"]
+
+
+def run_dir(sweep, seed, tag="standard"):
+    return sweep / f"fetch_reach/mlp/{tag}/seed{seed}"
+
+
+def test_a_sweep_with_an_ensemble_job_reaches_done_and_reports(cluster, tmp_path):
+    sweep = tmp_path / "sweep"
+    # 2 settings x 2 seeds: standard as two lone jobs, occlude:goal as one job of both seeds
+    lone = launch(cluster, sweep, *SHORT, "seed=0,1", "setting=standard")
+    pair = launch(cluster, sweep, *SHORT, "seed=0", "ensemble.size=2", "setting=occlude:goal")
+    out = finish(lone) + finish(pair)
+    assert "Submitit 'slurm'" in out and lone.returncode == pair.returncode == 0, out[-3000:]
+    runs = {p.parent: json.loads(p.read_text()) for p in sweep.rglob("result.json")}
+    assert len(runs) == 4 and all(r["status"] == "done" for r in runs.values()), out[-3000:]
+    jobs = {r["host"]["slurm_job"] for r in runs.values()}
+    ensemble = {r["host"]["slurm_job"] for d, r in runs.items() if "occlude" in str(d)}
+    assert len(jobs) == 3 and len(ensemble) == 1  # 2 lone jobs + 1 job of two runs
+    assert all(r["host"]["torch_threads"] == 1 for r in runs.values())  # cpus_per_task
+    # memory per job follows its runs' replay buffers (lrprl.resources.job_mem_gb)
+    from lrprl.resources import job_mem_gb
+
+    config = next(iter(runs.values()))["config"]
+    lone, pair = job_mem_gb(config), job_mem_gb(config | {"ensemble": {"size": 2, "settings": []}})
+    acct = slurm(
+        cluster, "sacct", "-X", "-n", "-P", "-o", "JobIDRaw,ReqMem,ReqCPUS,State", "-j", ",".join(jobs)
+    )
+    rows = [line.split("|") for line in acct.splitlines()]
+    by_job = {r[0]: r for r in rows}
+    assert {r[2] for r in rows} == {"1"} and {r[3] for r in rows} == {"COMPLETED"}, acct
+    assert by_job[ensemble.pop()][1] == f"{pair}G" and sorted({r[1] for r in rows}) == sorted(
+        {f"{lone}G", f"{pair}G"}
+    )
+
+    report = subprocess.run(
+        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={tmp_path / 'report'}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert report.returncode == 0, report.stderr[-2000:]
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| standard | 2 |" in md and "| occlude:goal | 2 |" in md
+
+
+def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, tmp_path):
+    sweep, timed = tmp_path / "sweep", tmp_path / "timed"
+    short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
+    long = launch(
+        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=55"
+    )
+    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: left alone
+    slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
+    slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
+    refs = {s: reference(tmp_path / f"ref{s}", *SHORT, f"seed={s}") for s in (0, 1)}
+    refs[2] = reference(tmp_path / "ref2", *LONG, "seed=2")
+    logs = {"short": finish(short), "long": finish(long)}
+    for ref in refs.values():
+        assert ref.wait(timeout=300) == 0, finish(ref)
+    drained(cluster)
+    interrupted = {0: run_dir(sweep, 0), 1: run_dir(sweep, 1), 2: run_dir(timed, 2)}
+    for s, d in interrupted.items():
+        assert result(d)["status"] == "done", logs
+        same_run(result(d), result(tmp_path / f"ref{s}"))
+    # what each job's log shows: the warning caught, checkpointed at the end of a batch, requeued
+    out = "".join(p.read_text() for p in sweep.glob(".submitit/*/*_log.out"))
+    assert "Caught signal SIGUSR2" in out and "Requeued job" in out, out[-3000:]
+    timed_out = "".join(p.read_text() for p in timed.glob(".submitit/*/*_log.out"))
+    assert "Caught signal SIGUSR2" in timed_out and "Requeued job" in timed_out, timed_out[-3000:]
+    from lrprl.mcap_log import read_log
+
+    for d in interrupted.values():
+        assert read_log(d / "run.mcap").topic("/resume"), d  # each resumed from a checkpoint
+    restarts = slurm(
+        cluster,
+        "sacct",
+        "-X",
+        "-n",
+        "-P",
+        "-D",
+        "-o",
+        "JobID,State",
+        "-j",
+        ",".join(result(d)["host"]["slurm_job"] for d in interrupted.values()),
+    )
+    assert "REQUEUED" in restarts or "PREEMPTED" in restarts, restarts
+
+
+def test_a_cancelled_job_is_reported_with_its_reason_and_a_relaunch_completes_only_it(cluster, tmp_path):
+    sweep = tmp_path / "sweep"
+    first = launch(cluster, sweep, *SHORT, "seed=0,1")
+    slurm(cluster, "scancel", job_of(sweep, 0, run_dir(sweep, 0)))
+    out = finish(first)
+    assert first.returncode != 0  # the launcher reports the cancelled job
+    drained(cluster)
+    cancelled = result(run_dir(sweep, 0))
+    assert cancelled["status"] == "terminated", out[-3000:]
+    assert "SIGTERM received" in cancelled["error"] and "checkpointed" in cancelled["error"]
+    assert result(run_dir(sweep, 1))["status"] == "done"
+    rep = subprocess.run(
+        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={tmp_path / 'report'}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "standard seed 0: **terminated** — SIGTERM received" in md
+
+    kept = (run_dir(sweep, 1) / "run.mcap").stat().st_mtime_ns
+    ref = reference(tmp_path / "ref0", *SHORT, "seed=0")
+    again = launch(cluster, sweep, *SHORT, "seed=0,1")
+    assert finish(again) and again.returncode == 0
+    assert (run_dir(sweep, 1) / "run.mcap").stat().st_mtime_ns == kept  # the done run untouched
+    assert ref.wait(timeout=300) == 0
+    same_run(result(run_dir(sweep, 0)), result(tmp_path / "ref0"))
