@@ -70,6 +70,9 @@ class SACConfig:
     buffer_size: int = 1_000_000
     utd: float = 1.0  # gradient updates per environment frame
     alpha_init: float = 1.0
+    # SAC's entropy target; null = -|A| (SAC's default). The authors' -|A| in their ±0.5 action
+    # units is -|A|(1 - ln 2) in ours (±1): -2.15 for FetchReachJoint
+    target_entropy: float | None = None
     precision: Precision = Precision.fp32
 
 

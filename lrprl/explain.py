@@ -1,6 +1,6 @@
 """Phase one, second half: explain trained policies with LRP (Algorithm 1) and aggregate seeds.
 
-For every run directory: load the final policy from its checkpoint, run ``episodes``
+For every run directory: load the final policy (its checkpoint, or its ``actor.pt``), run ``episodes``
 deterministic episodes in the run's own environment (ablations included), explain every visited
 state, average (Algorithm 1). Across runs (seeds) the matrices are averaged; the heatmap and the
 importances of that mean are reported, with the per-seed values beside them.
@@ -9,6 +9,7 @@ importances of that mean are reported, with the per-seed values beside them.
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -27,27 +28,34 @@ from lrprl.lrp.algorithm import (
 )
 from lrprl.mcap_log import read_log, rewrite_log
 from lrprl.nets.builders import build_actor
-from lrprl.run import CHECKPOINTS, LOG, RESULT, find_runs, read_result
+from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, find_runs, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
 
 
 def load_policy(run_dir: Path, device="cpu"):
-    """``(actor, config, frames)`` of a trained run, from its newest readable checkpoint; builds
-    only the actor (and one env for its specs)."""
+    """``(actor, config, frames)`` of a trained run, from its newest readable checkpoint, or where
+    it has none from its ``actor.pt`` (a done run's final policy; a committed study ships only
+    that and ``result.json``); builds only the actor (and one env for its specs)."""
     result = read_result(run_dir)
     if result is None:
         raise ValueError(f"{run_dir}: no readable {RESULT}")
     config = result["config"]
     ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
-    if ckpt is None:
-        raise ValueError(f"{run_dir}: no checkpoint")
+    if ckpt is None and not (Path(run_dir) / POLICY).is_file():
+        raise ValueError(f"{run_dir}: no checkpoint and no {POLICY}")
     env = make_env(**env_kwargs(config))
     net = config["net"]
     actor = build_actor(
         net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
     )
     env.close()
+    if ckpt is None:
+        try:
+            actor.load_state_dict(torch.load(Path(run_dir) / POLICY, weights_only=True))
+        except (OSError, RuntimeError, pickle.UnpicklingError) as e:
+            raise checkpoint.CheckpointError(f"{run_dir / POLICY} is not a policy of this run: {e}") from e
+        return actor.to(device), config, int(result["frames"])
     saved = checkpoint.load_state(ckpt)
     if "actor" in saved:
         actor.load_state_dict(saved["actor"])

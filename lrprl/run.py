@@ -8,6 +8,7 @@ sweep validator read it).
                          entity and action names in the paper's order
     <run>/run.mcap       the MCAP log (lrprl.mcap_log)
     <run>/checkpoints/   the newest two checkpoints (lrprl.checkpoint)
+    <run>/actor.pt       a done run's final policy, weights only (small: a study can commit it)
     <run>/.hydra/        Hydra's record of the resolved config
 
 This module owns the layout: runs live at ``<root>/<env>/<net>/<setting tag>/seed<k>``
@@ -33,9 +34,13 @@ from lrprl.setting import Setting, of_config
 RESULT = "result.json"
 LOG = "run.mcap"
 CHECKPOINTS = "checkpoints"
+POLICY = "actor.pt"  # the final policy's weights alone: what lrprl-explain needs of a done run
 LOCK = ".lock"
-STATUSES = ("running", "done", "diverged", "failed")
+STATUSES = ("running", "done", "diverged", "failed", "preempted", "terminated")
 UNHASHED = ("progress", "ensemble")  # config fields that do not change the result
+# fields added after runs were made, hashed only when set: at their default, a run made before
+# they existed keeps its hash (and resumes)
+HASHED_WHEN_SET = {("sac", "target_entropy"): None}
 
 
 class RunDirConflict(RuntimeError):
@@ -86,8 +91,12 @@ def plain_config(cfg) -> dict:
 
 
 def config_hash(config: dict) -> str:
-    """sha256 of the config minus :data:`UNHASHED` fields, 16 hex digits."""
+    """sha256 of the config minus :data:`UNHASHED` fields (and :data:`HASHED_WHEN_SET` ones at
+    their default), 16 hex digits."""
     relevant = {k: v for k, v in config.items() if k not in UNHASHED}
+    for (group, key), default in HASHED_WHEN_SET.items():
+        if isinstance(relevant.get(group), dict) and relevant[group].get(key, default) == default:
+            relevant[group] = {k: v for k, v in relevant[group].items() if k != key}
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 

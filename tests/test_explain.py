@@ -67,6 +67,29 @@ def test_explain_app_over_a_sweep(sweep, tmp_path):
     assert len(training[0]["relevance"]) == 7 * 8
 
 
+def test_a_run_shipped_as_result_and_actor_alone_explains_as_the_trained_run(sweep, tmp_path):
+    import shutil
+
+    shipped = tmp_path / "shipped" / "seed0"  # what a committed study keeps of a run
+    shipped.mkdir(parents=True)
+    for name in ("result.json", "actor.pt"):
+        shutil.copy(sweep / "seed0" / name, shipped / name)
+    assert (shipped / "actor.pt").stat().st_size < 100_000
+    actor, cfg, frames = load_policy(shipped)
+    trained, *_ = load_policy(sweep / "seed0")
+    assert frames == 400 and cfg["seed"] == 0
+    for (k, a), (_, b) in zip(actor.state_dict().items(), trained.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+    out = tmp_path / "explained"
+    cmd = [EXPLAIN, f"runs=[{shipped.parent}]", "episodes=1", "log_to_runs=false", "training=false", f"out={out}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert json.loads((out / "relevance.json").read_text())["per_run"][0]["steps"] == 50
+    (shipped / "actor.pt").write_bytes(b"not a policy")
+    with pytest.raises(checkpoint.CheckpointError, match="is not a policy of this run"):
+        load_policy(shipped)
+
+
 def test_explain_rejects_a_path_that_is_not_there(tmp_path):
     with pytest.raises(FileNotFoundError):
         find_runs([tmp_path / "nope"])

@@ -54,6 +54,15 @@ def test_config_hash_ignores_the_progress_bar_only():
     assert run.config_hash(a) != run.config_hash(config(seed=1))
 
 
+def test_a_knob_added_later_keeps_the_hash_of_runs_made_before_it_at_its_default():
+    made_before = config() | {"sac": {"gamma": 0.99, "alpha_init": 1.0}}
+    now = config()
+    now["sac"] = dict(made_before["sac"], target_entropy=None)
+    assert run.config_hash(now) == run.config_hash(made_before)  # still resumes
+    now["sac"]["target_entropy"] = -2.15
+    assert run.config_hash(now) != run.config_hash(made_before)
+
+
 def test_run_paths_and_the_conflict_rule(tmp_path):
     assert run.run_path_of(config(3, "block:elbow_flex")) == "fetch_reach/mlp/block-lock-elbow_flex/seed3"
     assert run.run_path_of(config()) == "fetch_reach/mlp/standard/seed0"

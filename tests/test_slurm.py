@@ -108,46 +108,84 @@ def run_dir(sweep, seed, tag="standard"):
     return sweep / f"fetch_reach/mlp/{tag}/seed{seed}"
 
 
-def test_a_sweep_with_an_ensemble_job_reaches_done_and_reports(cluster, tmp_path):
+@pytest.fixture(scope="module")
+def refs(tmp_path_factory):
+    """Uninterrupted runs of the configs the tests interrupt: seeds 0, 1 (SHORT), 2 (LONG)."""
+    root = tmp_path_factory.mktemp("reference")
+    procs = {s: reference(root / f"seed{s}", *SHORT, f"seed={s}") for s in (0, 1)}
+    procs[2] = reference(root / "seed2", *LONG, "seed=2")
+
+    def result_of(seed):
+        assert procs[seed].wait(timeout=400) == 0, finish(procs[seed])
+        return result(root / f"seed{seed}")
+
+    yield result_of
+    for proc in procs.values():
+        proc.kill()
+
+
+def report(sweep, out) -> str:
+    rep = subprocess.run(
+        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={out}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    return (out / "report.md").read_text()
+
+
+def test_a_sweep_with_an_ensemble_job_and_a_cancelled_one_reports_it_and_a_relaunch_completes_it(
+    cluster, refs, tmp_path
+):
     sweep = tmp_path / "sweep"
     # 2 settings x 2 seeds: standard as two lone jobs, occlude:goal as one job of both seeds
     lone = launch(cluster, sweep, *SHORT, "seed=0,1", "setting=standard")
     pair = launch(cluster, sweep, *SHORT, "seed=0", "ensemble.size=2", "setting=occlude:goal")
+    slurm(cluster, "scancel", job_of(sweep, 0, run_dir(sweep, 0)))  # standard seed 0, mid-run
     out = finish(lone) + finish(pair)
-    assert "Submitit 'slurm'" in out and lone.returncode == pair.returncode == 0, out[-3000:]
+    assert "Submitit 'slurm'" in out and pair.returncode == 0, out[-3000:]
+    assert lone.returncode != 0  # the launcher reports the cancelled job; its mate went on
+    drained(cluster)
+    cancelled = result(run_dir(sweep, 0))
+    assert cancelled["status"] == "terminated", out[-3000:]
+    assert "SIGTERM received" in cancelled["error"] and "checkpointed" in cancelled["error"]
+    md = report(sweep, tmp_path / "report")
+    assert "standard seed 0: **terminated** — SIGTERM received" in md
+
+    kept = {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap") if p.parent != run_dir(sweep, 0)}
+    again = launch(cluster, sweep, *SHORT, "seed=0,1", "setting=standard")
+    out += finish(again)
+    assert again.returncode == 0, out[-3000:]
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept  # only the cancelled run trained
+    same_run(result(run_dir(sweep, 0)), refs(0))
+
     runs = {p.parent: json.loads(p.read_text()) for p in sweep.rglob("result.json")}
     assert len(runs) == 4 and all(r["status"] == "done" for r in runs.values()), out[-3000:]
     jobs = {r["host"]["slurm_job"] for r in runs.values()}
     ensemble = {r["host"]["slurm_job"] for d, r in runs.items() if "occlude" in str(d)}
-    assert len(jobs) == 3 and len(ensemble) == 1  # 2 lone jobs + 1 job of two runs
+    assert len(jobs) == 3 and len(ensemble) == 1  # 2 lone jobs (seed 0's relaunched) + 1 job of two runs
     assert all(r["host"]["torch_threads"] == 1 for r in runs.values())  # cpus_per_task
     # memory per job follows its runs' replay buffers (lrprl.resources.job_mem_gb)
     from lrprl.resources import job_mem_gb
 
     config = next(iter(runs.values()))["config"]
-    lone, pair = job_mem_gb(config), job_mem_gb(config | {"ensemble": {"size": 2, "settings": []}})
+    lone_gb, pair_gb = job_mem_gb(config), job_mem_gb(config | {"ensemble": {"size": 2, "settings": []}})
     acct = slurm(
         cluster, "sacct", "-X", "-n", "-P", "-o", "JobIDRaw,ReqMem,ReqCPUS,State", "-j", ",".join(jobs)
     )
-    rows = [line.split("|") for line in acct.splitlines()]
-    by_job = {r[0]: r for r in rows}
-    assert {r[2] for r in rows} == {"1"} and {r[3] for r in rows} == {"COMPLETED"}, acct
-    assert by_job[ensemble.pop()][1] == f"{pair}G" and sorted({r[1] for r in rows}) == sorted(
-        {f"{lone}G", f"{pair}G"}
+    rows = (line.split("|") for line in acct.splitlines())  # (-j of an array's first task: all its tasks)
+    by_job = {r[0]: r for r in rows if r[0] in jobs}
+    assert {r[2] for r in by_job.values()} == {"1"} and {r[3] for r in by_job.values()} == {"COMPLETED"}, acct
+    assert by_job[ensemble.pop()][1] == f"{pair_gb}G"
+    assert sorted({r[1] for r in by_job.values()}) == sorted({f"{lone_gb}G", f"{pair_gb}G"})
+    md = report(sweep, tmp_path / "report")
+    assert (
+        "| standard | 2 |" in md and "| occlude:goal | 2 |" in md and "Runs not in the statistics" not in md
     )
 
-    report = subprocess.run(
-        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={tmp_path / 'report'}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert report.returncode == 0, report.stderr[-2000:]
-    md = (tmp_path / "report" / "report.md").read_text()
-    assert "| standard | 2 |" in md and "| occlude:goal | 2 |" in md
 
-
-def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, tmp_path):
+def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs, tmp_path):
     sweep, timed = tmp_path / "sweep", tmp_path / "timed"
     short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
     long = launch(
@@ -156,65 +194,20 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, tmp_p
     # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: left alone
     slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
     slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
-    refs = {s: reference(tmp_path / f"ref{s}", *SHORT, f"seed={s}") for s in (0, 1)}
-    refs[2] = reference(tmp_path / "ref2", *LONG, "seed=2")
-    logs = {"short": finish(short), "long": finish(long)}
-    for ref in refs.values():
-        assert ref.wait(timeout=300) == 0, finish(ref)
+    logs = finish(short) + finish(long)
+    assert short.returncode == long.returncode == 0, logs[-3000:]
     drained(cluster)
     interrupted = {0: run_dir(sweep, 0), 1: run_dir(sweep, 1), 2: run_dir(timed, 2)}
     for s, d in interrupted.items():
-        assert result(d)["status"] == "done", logs
-        same_run(result(d), result(tmp_path / f"ref{s}"))
-    # what each job's log shows: the warning caught, checkpointed at the end of a batch, requeued
-    out = "".join(p.read_text() for p in sweep.glob(".submitit/*/*_log.out"))
-    assert "Caught signal SIGUSR2" in out and "Requeued job" in out, out[-3000:]
-    timed_out = "".join(p.read_text() for p in timed.glob(".submitit/*/*_log.out"))
-    assert "Caught signal SIGUSR2" in timed_out and "Requeued job" in timed_out, timed_out[-3000:]
+        same_run(result(d), refs(s))
+    # what each job's log shows: the warning caught, the job requeued by submitit
+    for folder in (sweep, timed):
+        out = "".join(p.read_text() for p in folder.glob(".submitit/*/*_log.out"))
+        assert "Caught signal SIGUSR2" in out and "Requeued job" in out, out[-3000:]
     from lrprl.mcap_log import read_log
 
     for d in interrupted.values():
         assert read_log(d / "run.mcap").topic("/resume"), d  # each resumed from a checkpoint
-    restarts = slurm(
-        cluster,
-        "sacct",
-        "-X",
-        "-n",
-        "-P",
-        "-D",
-        "-o",
-        "JobID,State",
-        "-j",
-        ",".join(result(d)["host"]["slurm_job"] for d in interrupted.values()),
-    )
+    ids = ",".join(result(d)["host"]["slurm_job"] for d in interrupted.values())
+    restarts = slurm(cluster, "sacct", "-X", "-n", "-P", "-D", "-o", "JobID,State", "-j", ids)
     assert "REQUEUED" in restarts or "PREEMPTED" in restarts, restarts
-
-
-def test_a_cancelled_job_is_reported_with_its_reason_and_a_relaunch_completes_only_it(cluster, tmp_path):
-    sweep = tmp_path / "sweep"
-    first = launch(cluster, sweep, *SHORT, "seed=0,1")
-    slurm(cluster, "scancel", job_of(sweep, 0, run_dir(sweep, 0)))
-    out = finish(first)
-    assert first.returncode != 0  # the launcher reports the cancelled job
-    drained(cluster)
-    cancelled = result(run_dir(sweep, 0))
-    assert cancelled["status"] == "terminated", out[-3000:]
-    assert "SIGTERM received" in cancelled["error"] and "checkpointed" in cancelled["error"]
-    assert result(run_dir(sweep, 1))["status"] == "done"
-    rep = subprocess.run(
-        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={tmp_path / 'report'}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert rep.returncode == 0, rep.stderr[-2000:]
-    md = (tmp_path / "report" / "report.md").read_text()
-    assert "standard seed 0: **terminated** — SIGTERM received" in md
-
-    kept = (run_dir(sweep, 1) / "run.mcap").stat().st_mtime_ns
-    ref = reference(tmp_path / "ref0", *SHORT, "seed=0")
-    again = launch(cluster, sweep, *SHORT, "seed=0,1")
-    assert finish(again) and again.returncode == 0
-    assert (run_dir(sweep, 1) / "run.mcap").stat().st_mtime_ns == kept  # the done run untouched
-    assert ref.wait(timeout=300) == 0
-    same_run(result(run_dir(sweep, 0)), result(tmp_path / "ref0"))

@@ -139,7 +139,7 @@ class Stack:
             [m.qvalues for m in members],
             keys,
             alpha_init=sac["alpha_init"],
-            target_entropy=-n_actions,  # SAC's −|A|
+            target_entropy=-n_actions if sac.get("target_entropy") is None else sac["target_entropy"],  # −|A|
             precision=sac["precision"],
         ).make_value_estimator(gamma=sac["gamma"])
         self.target = SoftUpdate(self.loss, tau=sac["tau"])
@@ -249,6 +249,9 @@ def _end_of_batch(members: list[Member], stack: Stack, collection, before: int, 
         m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
     if _crossed(before, frames, budget["checkpoint_every"]) or end:
         _checkpoint(members, stack, collection)
+    if end:
+        for m in members:
+            m.save_policy()
 
 
 def _checkpoint(members: list[Member], stack: Stack, collection) -> None:

@@ -5,6 +5,8 @@ checkpoint, finish. What it trains with, the stacked SAC state, lives in the loo
 
 from __future__ import annotations
 
+import os
+
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -111,6 +113,13 @@ class Member:
             "config_hash": self.chash,
         }
         checkpoint.save(self.run_dir / run.CHECKPOINTS, self.progress.frames, state, self.buffer, self.chash)
+
+    def save_policy(self) -> None:
+        """``actor.pt``: the final policy's weights alone (``lrprl.explain.load_policy`` reads it
+        where there are no checkpoints, e.g. a committed study)."""
+        tmp = self.run_dir / (run.POLICY + ".tmp")
+        torch.save(self.actor.state_dict(), tmp)
+        os.replace(tmp, self.run_dir / run.POLICY)
 
     def finish(self, status: str, error: str | None = None) -> None:
         """Close the log and write ``result.json`` with ``status``."""
