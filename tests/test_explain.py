@@ -81,7 +81,14 @@ def test_a_run_shipped_as_result_and_actor_alone_explains_as_the_trained_run(swe
     for (k, a), (_, b) in zip(actor.state_dict().items(), trained.state_dict().items(), strict=True):
         assert torch.equal(a, b), k
     out = tmp_path / "explained"
-    cmd = [EXPLAIN, f"runs=[{shipped.parent}]", "episodes=1", "log_to_runs=false", "training=false", f"out={out}"]
+    cmd = [
+        EXPLAIN,
+        f"runs=[{shipped.parent}]",
+        "episodes=1",
+        "log_to_runs=false",
+        "training=false",
+        f"out={out}",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / "relevance.json").read_text())["per_run"][0]["steps"] == 50

@@ -6,7 +6,6 @@ checkpoint, finish. What it trains with, the stacked SAC state, lives in the loo
 from __future__ import annotations
 
 import os
-
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
