@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: slurm-up slurm-down install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -31,6 +31,12 @@ slurm-up:
 
 slurm-down:
 	bash tests/slurm/cluster.sh down $(SLURM_DIR)
+
+# The committed explained GN agents (result.json + actor.pt per seed) explained again without
+# training: heatmap, importances and relevance.json in multirun/explain_agents (under a minute)
+AGENTS ?= docs/results/fetch_reach_gn_recipe/runs
+explain-agents: $(STAMP)
+	$(EXPLAIN) runs=[$(AGENTS)] episodes=20 log_to_runs=false training=false out=multirun/explain_agents
 
 # the unit tests only (no training): under a minute on 2 cores
 test-fast: $(STAMP)

@@ -17,6 +17,7 @@ import torch
 
 from lrprl import checkpoint
 from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
+from lrprl.analysis.heatmap_reading import read_heatmap
 from lrprl.envs import env_kwargs, make_env
 from lrprl.lrp import make_rule
 from lrprl.lrp.algorithm import (
@@ -177,13 +178,15 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
 def _relevance_report(matrices, infos, skipped) -> dict:
     """``relevance.json``: the seed-mean matrix, its scores, and each seed's own."""
     mean = torch.stack(matrices).mean(0)
+    views = scores(mean)
     return {
         "env": infos[0]["env"],
         "net": infos[0]["net"],
         "actions": infos[0]["actions"],
         "entities": infos[0]["entities"],
         "relevance": mean.tolist(),
-        **scores(mean),
+        **views,
+        "reading": read_heatmap(views["heatmap"], infos[0]["actions"], infos[0]["entities"]),
         "per_run": [
             info | {"relevance": m.tolist()} | {k: v for k, v in scores(m).items() if k != "heatmap"}
             for info, m in zip(infos, matrices)

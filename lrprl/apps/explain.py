@@ -17,6 +17,7 @@ register()
 def main(cfg) -> None:
     import torch
 
+    from lrprl.analysis.heatmap_reading import describe
     from lrprl.checkpoint import CheckpointError
     from lrprl.explain import explain, importance_over_training
     from lrprl.lrp import make_rule
@@ -35,6 +36,8 @@ def main(cfg) -> None:
     )
     for entity, imp in zip(report["entities"], report["entity_importance"]):
         print(f"  {entity:<14} {imp:5.2f} {'#' * round(20 * imp)}")
+    for line in describe(report["reading"], report["actions"]):  # the paper's Figure 1 readings
+        print(f"  heatmap: {line}")
     if cfg.training and importance_over_training(list(cfg.runs), out):
         print(f"  importance over training -> {out / 'importance_over_training.png'}")
     print(f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png")
