@@ -34,7 +34,7 @@ slurm-down:
 
 # The committed explained GN agents (result.json + actor.pt per seed) explained again without
 # training: heatmap, importances and relevance.json in multirun/explain_agents (under a minute)
-AGENTS ?= docs/results/fetch_reach_gn_recipe/runs
+AGENTS ?= docs/results/fetch_reach_recipe/gn
 explain-agents: $(STAMP)
 	$(EXPLAIN) runs=[$(AGENTS)] episodes=20 log_to_runs=false training=false out=multirun/explain_agents
 
