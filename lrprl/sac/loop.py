@@ -188,7 +188,8 @@ def _train_together(members: list[Member], keys, device, preemption=None) -> Non
                 stack, collection, active, frames = _batch(stack, collection, active, device, clock)
                 bar.update(frames - before)
                 if active and preemption is not None and preemption.pending():
-                    _checkpoint(active, stack, collection)
+                    if not _crossed(before, frames, budget["checkpoint_every"]):  # (else just written)
+                        _checkpoint(active, stack, collection)
                     reason = f"{preemption.describe()} at frame {frames}: checkpointed; relaunch to resume"
                     for m in active:
                         m.finish(preemption.status(), reason)
