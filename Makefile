@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -53,11 +53,25 @@ run: $(STAMP)
 	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
 	@echo "Report: multirun/demo_report/report.md (figures beside it); relevance on the robot: multirun/demo_explanation/video/"
 
-# The paper's FetchReach study at laptop scale (#12): about 2 hours on 2 cores. GN agents and
-# their explanation, the 80-run occlusion + blocking sweep in 3 packed ensembles, the report;
-# the committed result is docs/results/fetch_reach_laptop/.
+# The converged FetchReachJoint study (docs/results/fetch_reach_recipe/): agents that reach the
+# goal (SAC with initial temperature 0.05, discount 0.95), in three phases that each commit their
+# outputs there; each phase needs only the committed outputs of the one before.
+RECIPE := docs/results/fetch_reach_recipe
+study-fetch-reach-explain: $(STAMP)   # 3 GN 64/32 seeds x 45k frames, their weights, LRP (20 episodes each)
+	-$(TRAIN) -m +experiment=converged_fetch_reach_explanation $(LAUNCH)
+	bash $(RECIPE)/publish.sh explain
+study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 5 MLP 64-64 seeds x 45k frames in 3 packed ensembles
+	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation $(LAUNCH)
+	bash $(RECIPE)/publish.sh evaluate
+study-fetch-reach-report: $(STAMP)    # the report of the committed runs and relevance (seconds)
+	bash $(RECIPE)/publish.sh report
+	@echo "Report: $(RECIPE)/report/report.md"
+study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report
+
+# The first FetchReach study at laptop scale (#12, docs/results/fetch_reach_laptop/: agents that
+# do not yet reach): about 2 hours on 2 cores.
 STUDY := multirun/study_fetch_reach
-study-fetch-reach: $(STAMP)
+study-fetch-reach-laptop: $(STAMP)
 	-$(TRAIN) -m +experiment=study_fetch_reach_explanation $(LAUNCH)
 	$(EXPLAIN) runs=[multirun/study_fetch_reach_explanation] episodes=20
 	-$(TRAIN) -m +experiment=study_fetch_reach_evaluation $(LAUNCH)

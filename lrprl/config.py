@@ -35,10 +35,14 @@ class BlockMode(Enum):
 
 @dataclass
 class EnvConfig:
-    name: str = "fetch_reach"  # walker2d | fetch_reach (or their gymnasium ids)
+    # a robot of the registry (lrprl.envs.robots: walker2d, fetch_reach, hopper, half_cheetah, ant),
+    # by name or gymnasium id, or the id of any gymnasium MuJoCo env (module:Env-v0 imports module)
+    name: str = "fetch_reach"
     max_episode_steps: int | None = None  # None: the env's own limit (Walker2d 1000, FetchReach 50)
     gravity_compensation: bool = False  # fetch_reach only
-    include_rootx: bool = False  # walker2d only: observe the absolute x position (the authors' 18 dims)
+    include_rootx: bool = (
+        False  # locomotion robots: observe the root's absolute x (Walker2d: the authors' 18 dims)
+    )
 
 
 @dataclass

@@ -32,17 +32,13 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
-from lrprl.envs import entity_graph, env_kwargs, make_env, snapshot  # noqa: E402
+from lrprl.envs import entity_graph, env_kwargs, make_env, robot_spec, snapshot  # noqa: E402
 from lrprl.explain import EXPLAIN_SEED_OFFSET, load_policy  # noqa: E402
 from lrprl.lrp import LRP, make_rule  # noqa: E402
 
 COLORMAP = "plasma"
 GREY = (0.55, 0.55, 0.55, 1.0)
 GOAL_SITE = "target0"
-CAMERAS = {  # (lookat, distance, azimuth, elevation); Walker2d's camera follows its torso
-    "fetch_reach": ((1.25, 0.75, 0.55), 1.9, 150.0, -18.0),
-    "walker2d": (None, 3.0, 90.0, -10.0),
-}
 
 
 class NoRenderer(RuntimeError):
@@ -50,14 +46,21 @@ class NoRenderer(RuntimeError):
 
 
 def entity_geoms(model, graph, full_graph) -> dict[str, tuple[str, list[int]]]:
-    """Each entity of ``full_graph`` → ``("geom", ids)`` of the body its joint moves, or
-    ``("site", [id])`` for the goal."""
+    """Each entity of ``full_graph`` → ``("geom", ids)`` of the bodies its link moves (the link's
+    body and the bodies fixed to it), or ``("site", [id])`` for the goal."""
     import mujoco
 
-    out = {}
-    for k, entity in enumerate(full_graph.edge_entities):
-        body = model.body(full_graph.nodes[full_graph.senders[k]]).id
-        out[entity] = ("geom", [g for g in range(model.ngeom) if model.geom_bodyid[g] == body])
+    entity_of = dict(zip(full_graph.edge_bodies, full_graph.edge_entities))
+
+    def link_entity(body: int) -> str | None:
+        while body > 0 and body not in entity_of:
+            body = int(model.body_parentid[body])
+        return entity_of.get(body)
+
+    out = {e: ("geom", []) for e in full_graph.edge_entities}
+    for g in range(model.ngeom):
+        if (entity := link_entity(int(model.geom_bodyid[g]))) is not None:
+            out[entity][1].append(g)
     if "goal" in full_graph.entities:
         out["goal"] = ("site", [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_SITE)])
     return out
@@ -109,9 +112,7 @@ class Painter:
             ) from None
         self.model, self.data, self.mujoco = model, data, mujoco
         self.camera = mujoco.MjvCamera()
-        lookat, self.camera.distance, self.camera.azimuth, self.camera.elevation = CAMERAS.get(
-            robot, CAMERAS["walker2d"]
-        )
+        lookat, self.camera.distance, self.camera.azimuth, self.camera.elevation = robot_spec(robot).camera
         self.track = lookat is None
         if lookat is not None:
             self.camera.lookat[:] = lookat

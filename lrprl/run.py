@@ -101,8 +101,14 @@ def config_hash(config: dict) -> str:
 
 
 def run_path(env: str, net: str, setting_tag: str, seed: int) -> str:
-    """``<env>/<net>/<setting tag>/seed<seed>``: where a run lives inside runs/ or a sweep."""
-    return f"{env}/{net}/{setting_tag}/seed{seed}"
+    """``<env>/<net>/<setting tag>/seed<seed>``: where a run lives inside runs/ or a sweep (an env
+    given by a gymnasium id such as ``pkg.envs:Arm-v0`` is the folder ``pkg.envs-Arm-v0``)."""
+    return f"{env_folder(env)}/{net}/{setting_tag}/seed{seed}"
+
+
+def env_folder(env: str) -> str:
+    """``env`` as one folder name: every character but letters, digits, ``._-`` becomes ``-``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "-", env)
 
 
 def run_path_of(config: dict, origin: bool = False) -> str:

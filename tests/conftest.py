@@ -1,6 +1,12 @@
 import os
+import sys
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# the robot of a user's own (tests/robots/lrprl_test_robots.py), importable here and in the
+# lrprl-* processes the tests start, as a user's package would be
+ROBOTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
+sys.path.insert(0, ROBOTS_DIR)
+os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (ROBOTS_DIR, os.environ.get("PYTHONPATH")) if p)
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (lrprl.render), before MuJoCo is imported
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 

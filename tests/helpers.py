@@ -7,6 +7,10 @@ import sys
 from hydra import compose, initialize_config_dir
 
 from lrprl.apps.train import CONF_DIR
+from lrprl.envs import ROBOTS as REGISTRY
+
+CRAWLER = "lrprl_test_robots:Crawler-v0"  # a robot of the user's own, by gymnasium id (tests/robots/)
+ROBOTS = [*REGISTRY, CRAWLER]  # every robot of the registry, and the user's
 
 TINY = [
     "budget=smoke",

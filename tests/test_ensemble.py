@@ -7,7 +7,7 @@ import sys
 
 import pytest
 import torch
-from helpers import TINY, config, train_run
+from helpers import ROBOTS, TINY, config, train_run
 
 from lrprl import run
 from lrprl.config import member_configs
@@ -182,7 +182,7 @@ def test_an_ensemble_size_that_does_not_divide_the_seeds_stops_the_sweep_before_
 
 
 @pytest.mark.fast
-@pytest.mark.parametrize("env", ["fetch_reach", "walker2d"])
+@pytest.mark.parametrize("env", ROBOTS)
 def test_setting_packs_hold_every_setting_once_and_one_network_shape_each(env):
     """MLP packs: each setting once; within a pack one observation shape, across packs distinct
     (checked on the real envs); GN: standard with the blockings, every occlusion alone."""

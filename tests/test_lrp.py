@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from helpers import ROBOTS
 from torch import nn
 
 from lrprl.envs import entity_graph, make_env
@@ -11,8 +12,6 @@ from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 
 pytestmark = pytest.mark.fast
-
-ROBOTS = ["walker2d", "fetch_reach"]
 
 
 def states(robot, net, n=16, seed=0):

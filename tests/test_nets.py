@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from helpers import ROBOTS
 
 from lrprl.envs import make_env
 from lrprl.nets import GraphNetwork, MeanAggregation, build_actor_critic
@@ -66,7 +67,7 @@ def test_every_gn_submodule_is_called_once_per_forward():
     assert calls and max(calls.values()) == 1
 
 
-@pytest.mark.parametrize("robot", ["walker2d", "fetch_reach"])
+@pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("net", ["gn", "mlp"])
 def test_actor_and_critic_shapes(robot, net):
     env = make_env(robot, "graph" if net == "gn" else "flat", seed=0)

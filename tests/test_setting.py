@@ -1,14 +1,16 @@
 """The ablation setting: parse / str / tag round trips, the kinds registry, validation."""
 
 import pytest
+from helpers import ROBOTS
 
+from lrprl.envs import ROBOTS as REGISTRY
 from lrprl.envs import entity_graph
 from lrprl.setting import KINDS, STANDARD, Setting, all_settings, of_config
 
 pytestmark = pytest.mark.fast
 
 
-@pytest.mark.parametrize("robot", ["walker2d", "fetch_reach"])
+@pytest.mark.parametrize("robot", ROBOTS)
 def test_every_setting_round_trips_through_its_text_and_its_tag(robot):
     graph = entity_graph(robot)
     settings = all_settings(graph) + all_settings(graph, mode="zero_torque")
@@ -76,7 +78,8 @@ def test_of_config_reads_the_setting_or_the_ablation_group():
 
 @pytest.mark.parametrize(
     "experiment, robot, seeds",
-    [("fetch_reach_evaluation", "fetch_reach", 10), ("walker2d_evaluation", "walker2d", 30)],
+    [("fetch_reach_evaluation", "fetch_reach", 10)]
+    + [(f"{r}_evaluation", r, 30) for r in REGISTRY if r != "fetch_reach"],
 )
 def test_evaluation_sweeps_generate_every_setting_of_their_robot(experiment, robot, seeds):
     from hydra import compose, initialize_config_dir
@@ -94,3 +97,15 @@ def test_evaluation_sweeps_generate_every_setting_of_their_robot(experiment, rob
     assert {o for job in jobs for o in job if o.startswith("seed=")} == {
         f"seed={s}" for s in range(0, seeds, size)
     }
+
+
+@pytest.mark.parametrize("robot", [r for r in REGISTRY if r != "fetch_reach"])
+def test_every_locomotion_robot_has_an_explanation_experiment(robot):
+    from hydra import compose, initialize_config_dir
+
+    from lrprl.apps.train import CONF_DIR
+    from lrprl.sweep import job_overrides
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=[f"+experiment={robot}_explanation"], return_hydra_config=True)
+    assert cfg.env.name == robot and cfg.net.kind.name == "gn" and len(job_overrides(cfg)) == 10 // cfg.ensemble.size

@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from helpers import ROBOTS
 from torchrl.envs.utils import check_env_specs
 
 from lrprl.envs import entity_graph, make_env
@@ -9,8 +10,6 @@ from lrprl.envs.factory import batch_envs
 from lrprl.envs.transforms import ToGraph
 
 pytestmark = pytest.mark.fast
-
-ROBOTS = ["walker2d", "fetch_reach"]
 
 
 def _rollout(env, actions):
@@ -61,9 +60,11 @@ def test_to_graph_is_batched_over_any_leading_dims():
     assert torch.equal(edges[..., 3, :], x[..., 6:8])
 
 
-@pytest.mark.parametrize(
-    "robot, entity", [("walker2d", "torso"), ("walker2d", "leg_left"), ("fetch_reach", "goal")]
-)
+EVERY_ENTITY = [(r, e) for r in ROBOTS for e in entity_graph(r).entities]
+EVERY_JOINT = [(r, j) for r in ROBOTS for j in entity_graph(r).action_names]
+
+
+@pytest.mark.parametrize("robot, entity", EVERY_ENTITY)
 def test_occlusion_removes_exactly_the_entity_dims(robot, entity):
     g = entity_graph(robot)
     actions = torch.rand(6, len(g.action_names)) * 2 - 1
@@ -82,17 +83,26 @@ def test_occluded_graph_drops_the_edge_or_the_goal():
     assert env.reset()["graph", "globals"].shape == (0,)
 
 
-@pytest.mark.parametrize(
-    "robot, joint", [("walker2d", "leg"), ("walker2d", "thigh_left"), ("fetch_reach", "elbow_flex")]
-)
-def test_a_locked_joint_stays_put_while_the_others_move(robot, joint):
+@pytest.mark.parametrize("robot, joint", EVERY_JOINT)
+def test_a_locked_joint_holds_under_maximal_torques_while_the_others_move(robot, joint):
+    """Every joint of every robot: bang-bang ±1 on every actuator (alternate signs, flipped every
+    5 steps) for 150 steps, resets included; from the 4th step of each episode on (a reset pose
+    off the lock snaps onto it) the locked joint stays within 0.03 rad, and free joints move."""
     env = make_env(robot, block=[joint], block_mode="lock", seed=0)
-    g = env.entity_graph
-    obs = env.rollout(150, break_when_any_done=False)["next", "observation"]
+    g, n = env.entity_graph, len(env.entity_graph.action_names)
+    flip = torch.tensor([1.0 if (t // 5) % 2 == 0 else -1.0 for t in range(150)])
+    actions = flip[:, None] * torch.where(torch.arange(n) % 2 == 0, 1.0, -1.0)
+    td, kept = env.reset(), []
+    for a in actions:
+        td["action"] = a
+        step, td = env.step_and_maybe_reset(td)
+        if step["next", "step_count"].item() > 3:
+            kept.append(step["next", "observation"])
+    obs = torch.stack(kept)
     q = {j: obs[:, g.obs_indices[j][0]] for j in g.action_names}
     span = {j: (v.max() - v.min()).item() for j, v in q.items()}
-    assert span[joint] < 0.02, span  # the reset noise is ±0.005
-    assert sorted(span.values())[-2] > 0.2, span  # the free joints do move under random torques
+    assert span[joint] < 0.03, span
+    assert sorted(span.values())[-2] > 0.1, span  # the free joints do move
 
 
 def test_zero_torque_sends_zero_to_the_simulator_and_keeps_the_action():

@@ -1,5 +1,5 @@
 # @package _global_
-# make study-fetch-reach, step 3 (#12, docs/results/fetch_reach_laptop/): the paper's FetchReach
+# make study-fetch-reach-laptop, step 3 (#12, docs/results/fetch_reach_laptop/): the paper's FetchReach
 # evaluation phase at laptop scale. MLP-SAC 64-64 on FetchReachJoint with gravity compensation,
 # standard + 8 occlusions + 7 blockings x 5 seeds = 80 runs, packed into 3 jobs: the settings
 # whose networks have one shape train as one ensemble (standard + the 7 blockings: 40 members;

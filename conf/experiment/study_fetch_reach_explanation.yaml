@@ -1,5 +1,5 @@
 # @package _global_
-# make study-fetch-reach, step 1 (#12, docs/results/fetch_reach_laptop/): the paper's FetchReach
+# make study-fetch-reach-laptop, step 1 (#12, docs/results/fetch_reach_laptop/): the paper's FetchReach
 # explanation phase at laptop scale. GN-SAC on FetchReachJoint with gravity compensation (the
 # documented variant: without it no agent beat holding still in 60k frames), 3 seeds trained as
 # one ensemble, relevance logged at every evaluation. Narrower than the paper (GN 256/128, Q head

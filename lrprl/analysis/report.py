@@ -20,6 +20,7 @@ from lrprl.analysis import adaptation, adaptation_report, stats
 from lrprl.analysis.collect import collect, write_csv
 from lrprl.analysis.figures import evaluation_figure
 from lrprl.analysis.sections import CORRECTION_NAMES, explanation_section, group_section
+from lrprl.run import env_folder
 from lrprl.setting import KINDS, Setting
 
 
@@ -172,7 +173,7 @@ def _evaluation(
     summary = summarise(group, method, correction, alpha)
     rel = relevance if relevance is not None and relevance.get("env") == env else None
     faith = faithfulness(summary, rel)
-    figure = out / f"evaluation_{env}_{net}.png"
+    figure = out / f"evaluation_{env_folder(env)}_{net}.png"
     evaluation_figure(summary, rel, figure, f"{env} ({net.upper()} agents)")
     problems = [
         {k: p.get(k) for k in ("run_dir", "setting", "seed", "status", "error")} for p in summary["problems"]

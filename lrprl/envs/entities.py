@@ -1,15 +1,18 @@
-"""Entity specs: each robot described once, in the paper's words.
+"""Entities: a robot described in the paper's words, derived from its MuJoCo model.
 
-An *entity* is a part of the robot the explanation talks about. Most entities are a body's link to
-its parent (the joint(s) on that link): its observation dims are the ``[q, q̇]`` of those joints and,
-if a joint is actuated, it owns that action element (a *joint* in the paper's action-space sense).
-The goal of FetchReach is a *global* entity. Everything numeric — observation indices, action
-indices, the body tree — is derived from the MuJoCo model, never typed in.
+An *entity* is a part of the robot the explanation talks about. Most entities are a *link*: a
+body moved by one or more joints, relative to its parent. Its observation dims are the ``[q, q̇]``
+of those joints (and whatever else the layout puts on the body, such as its contact forces);
+an actuated joint owns that action element (a *joint* in the paper's action-space sense). The
+goal of FetchReach is a *global* entity. Everything — the links, observation and action indices,
+the tree — is read from the model and the robot's :class:`~lrprl.envs.robots.Layout`, never typed
+in: the registry entry (:mod:`lrprl.envs.robots`) only names the layout and the naming rule.
 
-Graph (Battaglia et al. GN input, as in the authors' code): one node per body on the entity links,
-one directed edge per entity link, child body = sender, parent body = receiver. Edge features are
-``[q..., q̇...]`` of that link's observed joints, zero-padded to the widest edge; node features are
-empty; global features are the goal (or empty). Nodes and edges are in spec order (deterministic).
+Graph (Battaglia et al. GN input, as in the authors' code): one directed edge per link, its body
+= sender, the nearest ancestor that is a link's body (else its parent body) = receiver; the nodes
+are those bodies. Edge features are the link's observation dims, zero-padded to the widest edge;
+node features are empty; global features are the goal (or empty). Nodes and edges are in the
+model's body order (deterministic).
 """
 
 from __future__ import annotations
@@ -20,53 +23,11 @@ from functools import cache
 import gymnasium as gym
 import numpy as np
 
-from lrprl.envs.fetch_reach_joint import ARM_JOINTS
+from lrprl.envs.robots import Robot, make_gym, robot_spec
 
-
-@dataclass(frozen=True)
-class Entity:
-    """A robot part: the link from ``body`` to its parent body."""
-
-    name: str
-    body: str
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """The declarative description of one robot/environment."""
-
-    name: str
-    env_id: str
-    entities: tuple[Entity, ...]
-    goal: bool = False  # a global "goal" entity (its dims come from the env's observation layout)
-
-
-WALKER2D = RobotSpec(
-    name="walker2d",
-    env_id="Walker2d-v5",
-    entities=tuple(
-        Entity(n, n) for n in ("torso", "thigh", "leg", "foot", "thigh_left", "leg_left", "foot_left")
-    ),
-)
-
-FETCH_REACH = RobotSpec(
-    name="fetch_reach",
-    env_id="lrprl/FetchReachJoint-v0",
-    entities=tuple(Entity(n, f"robot0:{n}_link") for n in ARM_JOINTS),
-    goal=True,
-)
-
-ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (WALKER2D, FETCH_REACH)}
 GOAL = "goal"
-
-
-def robot_spec(name: str) -> RobotSpec:
-    """Look a robot up by short name (``walker2d``) or gymnasium id (``Walker2d-v5``)."""
-    for robot in ROBOTS.values():
-        if name in (robot.name, robot.env_id):
-            return robot
-    valid = ", ".join(f"{r.name} ({r.env_id})" for r in ROBOTS.values())
-    raise ValueError(f"unknown env {name!r}; valid envs: {valid}")
+HINGE_OR_SLIDE = (2, 3)  # mjJNT_SLIDE, mjJNT_HINGE
+JOINT_TRANSMISSION = 0  # mjTRN_JOINT
 
 
 @dataclass(frozen=True)
@@ -79,6 +40,7 @@ class EntityGraph:
         action_names: one per action element, the entity whose joint the actuator drives.
         nodes: body names; ``senders[k] → receivers[k]`` is edge k (child → parent).
         edge_entities: the entity of each edge.
+        edge_bodies: the MuJoCo body id of each edge's link (its sender).
         edge_index: ``[E, F]`` flat-observation index of each edge feature, ``-1`` = zero padding.
         global_index: flat-observation indices of the global features.
         obs_dim: length of the flat observation.
@@ -92,6 +54,7 @@ class EntityGraph:
     senders: tuple[int, ...]
     receivers: tuple[int, ...]
     edge_entities: tuple[str, ...]
+    edge_bodies: tuple[int, ...]
     edge_index: np.ndarray = field(repr=False)
     global_index: tuple[int, ...]
     obs_dim: int
@@ -137,6 +100,7 @@ class EntityGraph:
             senders=tuple(self.senders[k] for k in edges),
             receivers=tuple(self.receivers[k] for k in edges),
             edge_entities=tuple(self.edge_entities[k] for k in edges),
+            edge_bodies=tuple(self.edge_bodies[k] for k in edges),
             edge_index=index.reshape(len(edges), self.edge_dim),
             global_index=tuple(new[i] for i in self.global_index if i in new),
             obs_dim=len(kept),
@@ -154,62 +118,61 @@ def _check(names, valid, what) -> tuple[str, ...]:
     return names
 
 
-def observation_layout(env: gym.Env):
-    """``(qpos_adr → obs index | None, dof_adr → obs index | None, goal indices)`` of an env.
-
-    Gymnasium's MuJoCo locomotion envs observe ``qpos[k:]`` then ``qvel`` (``k = 1`` when the
-    current x position is excluded); the joint-torque FetchReach declares its own layout.
-    """
-    env = env.unwrapped
-    if hasattr(env, "qpos_obs_index"):
-        return env.qpos_obs_index, env.qvel_obs_index, env.goal_obs_indices()
-    skip = 1 if env._exclude_current_positions_from_observation else 0
-    nq = env.model.nq
-    return (lambda a: a - skip if a >= skip else None), (lambda a: nq - skip + a), []
-
-
-def resolve(robot: RobotSpec, env: gym.Env) -> EntityGraph:
-    """Derive the :class:`EntityGraph` of ``robot`` from ``env``'s MuJoCo model."""
+def resolve(robot: Robot, env: gym.Env) -> EntityGraph:
+    """Derive the :class:`EntityGraph` of ``robot`` from ``env``'s MuJoCo model and layout."""
     model = env.unwrapped.model
-    qpos_obs, qvel_obs, goal_index = observation_layout(env)
-    body_id = {model.body(b).name: b for b in range(model.nbody)}
+    layout = robot.layout_of(env)
+    links = [b for b in range(1, model.nbody) if model.body_jntnum[b] > 0]
+    names = {b: entity_name(robot, model, b) for b in links}
+    if len(set(names.values())) < len(names):
+        raise ValueError(f"{robot.name}: two links share an entity name ({sorted(names.values())})")
+
+    def link_of(body: int) -> int | None:  # the link a body moves with: itself or an ancestor
+        while body > 0 and body not in names:
+            body = int(model.body_parentid[body])
+        return body if body > 0 else None
+
+    extras: dict[int, list[int]] = {b: [] for b in links}
+    for body, ix in layout.bodies.items():
+        if (link := link_of(body)) is not None:
+            extras[link].extend(ix)
     nodes: list[str] = []
     senders, receivers, rows = [], [], []
     obs_indices: dict[str, tuple[int, ...]] = {}
     owner: dict[int, str] = {}  # joint id → entity
-    for entity in robot.entities:
-        if entity.body not in body_id:
-            raise ValueError(f"{robot.name}: body {entity.body!r} is not in the model")
-        child = body_id[entity.body]
-        parent = int(model.body_parentid[child])
-        joints = [j for j in range(model.njnt) if model.jnt_bodyid[j] == child]
-        q = [qpos_obs(int(model.jnt_qposadr[j]) + d) for j in joints for d in range(_nq(model, j))]
-        qd = [qvel_obs(int(model.jnt_dofadr[j]) + d) for j in joints for d in range(_nv(model, j))]
-        features = [i for i in q + qd if i is not None]
-        obs_indices[entity.name] = tuple(sorted(features))
-        owner.update({j: entity.name for j in joints})
-        for b in (model.body(parent).name, model.body(child).name):
-            if b not in nodes:
-                nodes.append(b)
-        senders.append(nodes.index(model.body(child).name))
-        receivers.append(nodes.index(model.body(parent).name))
+    for b in links:
+        joints = _joints(model, b)
+        q = [layout.qpos(int(model.jnt_qposadr[j]) + d) for j in joints for d in range(_nq(model, j))]
+        qd = [layout.qvel(int(model.jnt_dofadr[j]) + d) for j in joints for d in range(_nv(model, j))]
+        features = [i for i in q + qd if i is not None] + extras[b]
+        obs_indices[names[b]] = tuple(sorted(features))
+        owner.update({j: names[b] for j in joints})
+        parent = int(model.body_parentid[b])
+        receiver = link_of(parent) or parent
+        for node in (receiver, b):
+            if node_name(model, node, names) not in nodes:
+                nodes.append(node_name(model, node, names))
+        senders.append(nodes.index(node_name(model, b, names)))
+        receivers.append(nodes.index(node_name(model, receiver, names)))
         rows.append(features)
-    if robot.goal:
-        obs_indices[GOAL] = tuple(goal_index)
+    global_index: list[int] = []
+    for name, ix in layout.globals.items():
+        obs_indices[name] = tuple(ix)
+        global_index.extend(ix)
     width = max(len(r) for r in rows)
     edge_index = np.array([r + [-1] * (width - len(r)) for r in rows], dtype=np.int64)
-    action_names = _action_names(robot, model, owner)
     graph = EntityGraph(
         robot=robot.name,
         entities=tuple(obs_indices),
         obs_indices=obs_indices,
-        action_names=tuple(action_names),
+        action_names=tuple(_action_names(robot, model, owner)),
         nodes=tuple(nodes),
         senders=tuple(senders),
         receivers=tuple(receivers),
-        edge_entities=tuple(e.name for e in robot.entities),
+        edge_entities=tuple(names[b] for b in links),
+        edge_bodies=tuple(links),
         edge_index=edge_index,
-        global_index=tuple(goal_index),
+        global_index=tuple(global_index),
         obs_dim=int(env.observation_space.shape[0]),
     )
     covered = sorted(i for ix in obs_indices.values() for i in ix)
@@ -218,11 +181,35 @@ def resolve(robot: RobotSpec, env: gym.Env) -> EntityGraph:
     return graph
 
 
-def _action_names(robot: RobotSpec, model, owner: dict[int, str]) -> list[str]:
+def entity_name(robot: Robot, model, body: int) -> str:
+    """A link's entity name: its body's name, or (``naming="joint"``, or an unnamed body) the
+    name of the one hinge/slide that moves it; the registry's prefix and suffix stripped."""
+    joints = _joints(model, body)
+    name = model.body(body).name
+    by_joint = len(joints) == 1 and int(model.jnt_type[joints[0]]) in HINGE_OR_SLIDE
+    if (robot.naming == "joint" and by_joint) or not name:
+        name = model.joint(joints[0]).name or f"body{body}"
+    prefix, suffix = robot.strip
+    return name.removeprefix(prefix).removesuffix(suffix)
+
+
+def node_name(model, body: int, entity_names: dict[int, str]) -> str:
+    """A node's name: its body's name, else its link's entity name."""
+    return model.body(body).name or entity_names.get(body, f"body{body}")
+
+
+def _joints(model, body: int) -> list[int]:
+    start = int(model.body_jntadr[body])
+    return list(range(start, start + int(model.body_jntnum[body])))
+
+
+def _action_names(robot: Robot, model, owner: dict[int, str]) -> list[str]:
     """The entity each actuator drives (through its joint), in actuator order."""
     names = []
     for a in range(model.nu):
         joint = int(model.actuator_trnid[a, 0])
+        if int(model.actuator_trntype[a]) != JOINT_TRANSMISSION:
+            raise ValueError(f"{robot.name}: actuator {a} drives a tendon or site, not a joint")
         if joint not in owner:
             raise ValueError(
                 f"{robot.name}: actuator {a} drives joint {model.joint(joint).name!r}, not an entity's"
@@ -237,31 +224,6 @@ def _nq(model, j) -> int:
 
 def _nv(model, j) -> int:
     return {0: 6, 1: 3}.get(int(model.jnt_type[j]), 1)
-
-
-def make_gym(
-    name: str,
-    include_rootx: bool = False,
-    gravity_compensation: bool = False,
-    max_episode_steps: int | None = None,
-) -> gym.Env:
-    """The gymnasium env of a robot with its options checked (one place for both robots).
-
-    ``include_rootx`` (walker2d): observe the absolute forward position too, via gymnasium's
-    ``exclude_current_positions_from_observation=False`` (the authors' 18-dim observation).
-    ``gravity_compensation`` (fetch_reach): MuJoCo ``gravcomp`` on the arm.
-    """
-    robot = robot_spec(name)
-    kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
-    if include_rootx:
-        if robot.name != "walker2d":
-            raise ValueError("include_rootx applies to walker2d only")
-        kwargs["exclude_current_positions_from_observation"] = False
-    if robot.name == "fetch_reach":
-        kwargs["gravity_compensation"] = gravity_compensation
-    elif gravity_compensation:
-        raise ValueError("gravity_compensation applies to fetch_reach only")
-    return gym.make(robot.env_id, **kwargs)
 
 
 @cache

@@ -16,7 +16,8 @@ from torchrl.envs import (
     default_info_dict_reader,
 )
 
-from lrprl.envs.entities import EntityGraph, entity_graph, make_gym, robot_spec
+from lrprl.envs.entities import GOAL, EntityGraph, entity_graph
+from lrprl.envs.robots import make_gym, robot_spec
 from lrprl.envs.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
 from lrprl.setting import BLOCK_MODES, of_config
 
@@ -75,7 +76,7 @@ def make_env(
     gravity_compensation: bool = False,
     include_rootx: bool = False,
 ) -> TransformedEnv:
-    """Build the TorchRL env for ``env`` (``walker2d``/``fetch_reach`` or a gymnasium id).
+    """Build the TorchRL env for ``env`` (a registry robot, by name or id, or any gymnasium MuJoCo id).
 
     Args:
         obs: ``flat`` (``"observation"``) or ``graph`` (adds the ``"graph"`` keys, see :class:`ToGraph`).
@@ -87,8 +88,8 @@ def make_env(
             element is sent as 0).
         max_episode_steps: override the gymnasium time limit (e.g. the authors' 200-step Walker).
         gravity_compensation: FetchReachJoint only; MuJoCo ``gravcomp`` on the arm bodies.
-        include_rootx: Walker2d only; the torso also observes the absolute forward position
-            (the authors' 18-dim observation; torso edge ``[x, z, θ, ẋ, ż, θ̇]``).
+        include_rootx: locomotion robots; the root also observes its absolute position (Walker2d:
+            the authors' 18-dim observation; torso edge ``[x, z, θ, ẋ, ż, θ̇]``).
 
     The returned env carries ``env.entity_graph``: the (possibly occluded) graph it observes.
     """
@@ -101,19 +102,19 @@ def make_env(
         joints = [int(model.actuator_trnid[a, 0]) for a in actions]
         reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
         centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
-        lock_joints(model, joints, centers)
+        lock_joints(model, joints, centers, armature=robot.lock_armature)
     zeroed = actions if block and block_mode == "zero_torque" else []
-    out = _wrap(GymWrapper(gym_env, device=device), robot.goal, graph, obs, [occlude], [zeroed])
+    out = _wrap(GymWrapper(gym_env, device=device), graph, obs, [occlude], [zeroed])
     if seed is not None:
         out.set_seed(seed)
     return out
 
 
-def _wrap(base, goal: bool, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
+def _wrap(base, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
     """``base`` (a ``GymWrapper``) with the transforms of a setting: float32, step count, episode
     return, zero-torque blocking, occlusion, the graph. ``occlude`` and ``zeroed`` hold one entry
     per row of ``base`` (one for a lone env); rows that differ get per-row transforms."""
-    if goal:
+    if GOAL in graph.entities:  # a goal-reaching task reports is_success
         base.set_info_dict_reader(
             default_info_dict_reader(
                 ["is_success"], spec=[Unbounded(shape=base.batch_size, dtype=torch.bool, device=base.device)]
@@ -174,4 +175,4 @@ def batch_envs(envs: Sequence[TransformedEnv], kwargs: Sequence[dict], device="c
         [lambda e=e: e.base_env._env for e in envs], autoreset_mode=gym.vector.AutoresetMode.DISABLED
     )
     base = GymWrapper(vector, device=device)
-    return _wrap(base, robot_spec(first["env"]).goal, graph, first.get("obs", "flat"), occlude, zeroed)
+    return _wrap(base, graph, first.get("obs", "flat"), occlude, zeroed)

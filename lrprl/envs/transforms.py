@@ -152,6 +152,7 @@ def lock_joints(
     joint_ids: Sequence[int],
     centers: Sequence[float] | None = None,
     half_width: float = LOCK_HALF_WIDTH,
+    armature: float = 0.0,
 ):
     """Blocking by locking: limit each joint to ``[c - w, c + w]`` in the MuJoCo model (in place).
 
@@ -159,7 +160,8 @@ def lock_joints(
     stands), else its reference position ``qpos0`` (0 for a hinge: the authors' lock). The
     actuator is kept, so the policy still spends torque on a joint that cannot move — the paper's
     "broken joint". MuJoCo limits are soft; the limit's ``solref``/``solimp`` are made stiff so the
-    joint holds under full torque.
+    joint holds under full torque; ``armature`` is added to the joint's rotor inertia where the
+    model's timestep leaves even that limit too soft (the robot's ``lock_armature``).
     """
     for k, j in enumerate(joint_ids):
         c = model.qpos0[model.jnt_qposadr[j]] if centers is None else centers[k]
@@ -168,4 +170,6 @@ def lock_joints(
         # a stiff limit (the fastest stable time constant, 2 timesteps) so a locked joint holds
         model.jnt_solref[j] = np.array([2 * model.opt.timestep, 1.0])
         model.jnt_solimp[j, :3] = np.array([0.99, 0.999, 0.001])
+        if armature:
+            model.dof_armature[model.jnt_dofadr[j]] += armature
     return model

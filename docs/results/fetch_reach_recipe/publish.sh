@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Publish one phase of the converged FetchReachJoint study into docs/results/fetch_reach_recipe/
+# (run from the repository root; the make targets study-fetch-reach-{explain,evaluate,report} call
+# it after training). Each phase's committed outputs are all the next phase needs:
+#   explain   multirun/converged_fetch_reach_explanation -> gn/seed*/{result.json,actor.pt}, then
+#             lrprl-explain of those agents (20 episodes each, no training) -> gn_explained/
+#   evaluate  multirun/converged_fetch_reach_evaluation -> runs/ (every run's result.json)
+#   report    lrprl-report of runs/ with gn_explained/relevance.json -> report/
+set -euo pipefail
+DST=docs/results/fetch_reach_recipe
+BIN=${BIN:-.venv/bin}
+case "${1:?usage: publish.sh explain|evaluate|report}" in
+explain)
+  SRC=multirun/converged_fetch_reach_explanation/fetch_reach/gn/standard
+  for run in "$SRC"/seed*; do
+    test -f "$run/actor.pt" || { echo "$run: not done (no actor.pt)" >&2; exit 1; }
+    mkdir -p "$DST/gn/$(basename "$run")"
+    cp "$run/result.json" "$run/actor.pt" "$DST/gn/$(basename "$run")/"
+  done
+  "$BIN/lrprl-explain" "runs=[$DST/gn]" episodes=20 log_to_runs=false training=false "out=$DST/gn_explained"
+  ;;
+evaluate)
+  SRC=multirun/converged_fetch_reach_evaluation
+  rm -rf "$DST/runs"
+  (cd "$SRC" && find . -name result.json) | while read -r f; do
+    mkdir -p "$DST/runs/$(dirname "$f")" && cp "$SRC/$f" "$DST/runs/$f"
+  done
+  ;;
+report)
+  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/gn_explained/relevance.json" "out=$DST/report"
+  ;;
+*) echo "usage: publish.sh explain|evaluate|report" >&2; exit 2 ;;
+esac
