@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -22,8 +22,37 @@ $(STAMP): pyproject.toml constraints.txt
 	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
+# the suite on TEST_JOBS workers (pytest-xdist), one test module per worker at a time (a module's
+# fixtures, such as the SLURM cluster, are set up once)
+TEST_JOBS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadscope
+
+# The suite against torch 2.11 (the oldest torch the pinned torchrl 0.15 / tensordict 0.15 take,
+# and the GPU machines' build) in a side environment: constraints.txt with torch replaced.
+T211 := .venv-torch211
+test-torch211:
+	test -x $(T211)/bin/python || $(SYSPY) -m venv $(T211)
+	sed 's/^torch==.*/torch==2.11.0/' constraints.txt > $(T211)/constraints.txt
+	PIP_CONSTRAINT=$(CURDIR)/$(T211)/constraints.txt $(T211)/bin/python -m pip install -q -c $(T211)/constraints.txt -e '.[dev]'
+	$(T211)/bin/python -c "import torch, torchrl, tensordict; print('torch', torch.__version__, 'torchrl', torchrl.__version__, 'tensordict', tensordict.__version__)"
+	$(T211)/bin/python -m pytest -q -n $(TEST_JOBS) --dist loadscope $(PYTEST_ARGS)
+
+# The offline bundle for a GPU machine without internet (Python 3.12, torch 2.11 already there):
+# every other wheel lrprl needs, exact versions, in gpu-bundle/ (an error above 60 MiB).
+gpu-bundle: $(STAMP)
+	$(PY) bench/gpu_bundle.py --out gpu-bundle --python-version 3.12
+
+# bench/gpu_check.sh as the GPU machine runs it, here on the CPU: the bundle's CPython 3.11 twin
+# installed into a clean target, run by a side environment that holds only what that machine
+# has (torch 2.11, numpy, scipy, pandas, matplotlib, tqdm, imageio, pytest)
+TWIN := .venv-gpu-twin
+gpu-check-cpu: $(STAMP)
+	$(PY) bench/gpu_bundle.py --out gpu-bundle-py311 --python-version 3.11
+	test -x $(TWIN)/bin/python || $(SYSPY) -m venv $(TWIN)
+	sed 's/^torch==.*/torch==2.11.0/' constraints.txt > $(TWIN)/constraints.txt
+	$(TWIN)/bin/python -m pip install -q -c $(TWIN)/constraints.txt torch numpy scipy pandas matplotlib tqdm imageio pytest
+	PY=$(TWIN)/bin/python bash bench/gpu_check.sh --device cpu --bundle gpu-bundle-py311 --out gpu_check_cpu.txt
 
 # A one-node SLURM cluster on this machine (root; installs Debian's packages where missing)
 slurm-up:

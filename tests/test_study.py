@@ -1,6 +1,9 @@
-"""The committed FetchReachJoint laptop study (docs/results/fetch_reach_laptop/, #12): its
-experiments compose and validate, and its report is what lrprl-report makes of its runs."""
+"""The committed FetchReachJoint studies: the laptop study (docs/results/fetch_reach_laptop/, #12)
+and the converged one (docs/results/fetch_reach_recipe/, #19, its three phases committed apart):
+their experiments compose and validate, and each committed report is what lrprl-report makes of
+the committed runs and relevance."""
 
+import json
 import os
 from pathlib import Path
 
@@ -11,11 +14,16 @@ from lrprl.analysis.report import report
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import check_one_shape, check_train, member_configs
 from lrprl.envs import env_kwargs
-from lrprl.run import plain_config
+from lrprl.run import config_hash, plain_config
 from lrprl.sweep import job_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths
+RECIPE = Path("docs/results/fetch_reach_recipe")
+STUDIES = {  # study: (runs, relevance, report folder), as its make target / publish.sh writes them
+    "laptop": (STUDY / "runs", STUDY / "relevance.json", STUDY),
+    "converged": (RECIPE / "runs", RECIPE / "gn_explained" / "relevance.json", RECIPE / "report"),
+}
 
 
 def jobs(experiment: str) -> list[dict]:
@@ -25,10 +33,11 @@ def jobs(experiment: str) -> list[dict]:
 
 
 @pytest.mark.fast
-def test_the_studys_experiments_compose_into_the_runs_it_reports():
-    explanation = jobs("study_fetch_reach_explanation")
+@pytest.mark.parametrize("prefix", ["study", "converged"])
+def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix):
+    explanation = jobs(f"{prefix}_fetch_reach_explanation")
     assert len(explanation) == 1 and explanation[0]["net"]["kind"] == "gn"
-    evaluation = jobs("study_fetch_reach_evaluation")
+    evaluation = jobs(f"{prefix}_fetch_reach_evaluation")
     assert [len(member_configs(j)) for j in evaluation] == [40, 35, 5]  # 3 packs x 5 seeds
     runs = set()
     for job in (*explanation, *evaluation):
@@ -42,12 +51,25 @@ def test_the_studys_experiments_compose_into_the_runs_it_reports():
     assert len(runs) == 3 + 16 * 5
 
 
-def test_the_committed_report_is_what_lrprl_report_makes_of_the_committed_runs(tmp_path, monkeypatch):
+@pytest.mark.fast
+def test_the_converged_explanation_phase_is_the_committed_agents_config():
+    """The experiment trains what docs/results/fetch_reach_recipe/gn/ holds: the same config (the
+    config hash, but for the sweep's name)."""
+    (job,) = jobs("converged_fetch_reach_explanation")
+    for seed, member in enumerate(member_configs(job)):
+        committed = json.loads((ROOT / RECIPE / "gn" / f"seed{seed}" / "result.json").read_text())
+        member = member | {"sweep_name": committed["config"]["sweep_name"]}
+        assert config_hash(member) == committed["config_hash"], seed
+
+
+@pytest.mark.parametrize("study", list(STUDIES))
+def test_the_committed_report_is_what_lrprl_report_makes_of_the_committed_runs(study, tmp_path, monkeypatch):
+    runs, relevance, folder = STUDIES[study]
     monkeypatch.chdir(ROOT)
-    report([STUDY / "runs"], tmp_path, STUDY / "relevance.json")
+    report([runs], tmp_path, relevance)
     for name in ("runs.csv", "report.md"):
-        assert (tmp_path / name).read_text() == (STUDY / name).read_text(), name
-    assert {p.name for p in tmp_path.glob("*.png")} <= {p.name for p in STUDY.glob("*.png")}
-    assert len(list((STUDY / "runs").rglob("result.json"))) == 80
-    assert not list((STUDY / "runs").rglob("*.mcap")) and not list((STUDY / "runs").rglob("checkpoints"))
-    assert os.path.getsize(STUDY / "relevance.json") < 2_000_000
+        assert (tmp_path / name).read_text() == (folder / name).read_text(), name
+    assert {p.name for p in tmp_path.glob("*.png")} <= {p.name for p in folder.glob("*.png")}
+    assert len(list(runs.rglob("result.json"))) == 80
+    assert not list(runs.rglob("*.mcap")) and not list(runs.rglob("checkpoints"))
+    assert os.path.getsize(relevance) < 2_000_000
