@@ -69,7 +69,13 @@ def closure(root: str = "lrprl") -> dict[str, str]:
 
 def download(name: str, version: str, out: Path, python: str) -> None:
     pip = [sys.executable, "-m", "pip", "download", "-q", "--no-deps", "-d", str(out)]
-    binary = [*pip, "--only-binary=:all:", "--python-version", python, *(f"--platform={p}" for p in PLATFORMS)]
+    binary = [
+        *pip,
+        "--only-binary=:all:",
+        "--python-version",
+        python,
+        *(f"--platform={p}" for p in PLATFORMS),
+    ]
     if subprocess.run([*binary, f"{name}=={version}"], capture_output=True, text=True).returncode == 0:
         return
     # source only (antlr4-python3-runtime): a wheel built here, pure Python by construction
@@ -78,7 +84,9 @@ def download(name: str, version: str, out: Path, python: str) -> None:
         capture_output=True, text=True,
     )  # fmt: skip
     if build.returncode != 0:
-        raise SystemExit(f"{name}=={version}: no wheel for Python {python} and no build ({build.stderr[-500:]})")
+        raise SystemExit(
+            f"{name}=={version}: no wheel for Python {python} and no build ({build.stderr[-500:]})"
+        )
     built = sorted(out.glob(f"{name.replace('-', '_')}-{version}-*.whl"))
     if not built or not built[-1].name.endswith("-py3-none-any.whl"):
         raise SystemExit(f"{name}=={version}: the wheel built here is not pure Python ({built})")

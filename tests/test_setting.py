@@ -108,4 +108,8 @@ def test_every_locomotion_robot_has_an_explanation_experiment(robot):
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"+experiment={robot}_explanation"], return_hydra_config=True)
-    assert cfg.env.name == robot and cfg.net.kind.name == "gn" and len(job_overrides(cfg)) == 10 // cfg.ensemble.size
+    assert (
+        cfg.env.name == robot
+        and cfg.net.kind.name == "gn"
+        and len(job_overrides(cfg)) == 10 // cfg.ensemble.size
+    )
