@@ -72,6 +72,7 @@ def test_graph_order_is_deterministic():
         (dict(env="walker3d"), "walker2d"),
         (dict(env="walker3d"), "Ant-v5"),
         (dict(env="CartPole-v1"), "not a MuJoCo env"),
+        (dict(env="gym"), "env=gym takes the env's gymnasium id"),
         (dict(env="lrprl_test_robots:Jointless-v0"), "has no joints in its MuJoCo model"),
         (dict(env="lrprl_test_robots:Unactuated-v0"), "has no actuators in its MuJoCo model"),
         (dict(env="no_such_package:Arm-v0"), "cannot import 'no_such_package'"),

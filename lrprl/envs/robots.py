@@ -205,6 +205,8 @@ def robot_spec(name: str) -> Robot:
     for robot in ROBOTS.values():
         if name in (robot.name, robot.env_id):
             return robot
+    if name == "gym":
+        raise ValueError("env=gym takes the env's gymnasium id: env.name=<id> (module:Env-v0 imports module first)")
     if _gym_spec(name) is not None:
         return Robot(name, name, layout="auto")
     valid = ", ".join(f"{r.name} ({r.env_id})" for r in ROBOTS.values())
