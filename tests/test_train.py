@@ -149,7 +149,7 @@ def test_a_corrupt_checkpoint_falls_back_to_the_previous_one_then_is_a_clear_err
         ("ablation=occlude", "needs ablation.entities"),
         ("ablation=occlude ablation.entities=[tail]", "valid: shoulder_pan"),
         ("ablation=block ablation.joints=[goal]", "valid: shoulder_pan"),
-        ("env.name=hopper", "valid envs"),
+        ("env.name=hopper3d", "valid envs"),
         ("budget.total_frames=lots", "total_frames"),
     ],
 )
