@@ -90,10 +90,7 @@ class Robot:
     def layout_of(self, env: gym.Env) -> Layout:
         """The :class:`Layout` of ``env`` (this robot's env, built by :func:`make_gym`)."""
         u = env.unwrapped
-        obs_dim = int(env.observation_space.shape[0])
-        kind = self.layout
-        if kind == "auto":
-            kind = "structure" if _structure_covers(u, obs_dim) else "state"
+        kind = self.layout_kind(env)
         if kind == "declared":
             goal = tuple(u.goal_obs_indices())
             return Layout(u.qpos_obs_index, u.qvel_obs_index, globals={"goal": goal} if goal else {})
@@ -110,15 +107,17 @@ class Robot:
                 bodies[b] = tuple(range(first, first + CFRC_PER_BODY))
         return Layout(lambda a: a - skip if a >= skip else None, lambda a: nq_obs + a, bodies)
 
+    def layout_kind(self, env: gym.Env) -> str:
+        """This entry's layout, ``auto`` decided on ``env`` (a :class:`SimulatorState` is ``state``)."""
+        if self.layout != "auto":
+            return self.layout
+        if isinstance(env, SimulatorState):
+            return "state"
+        return "structure" if _structure_covers(env.unwrapped, env.observation_space.shape[0]) else "state"
+
     def wrap(self, env: gym.Env) -> gym.Env:
         """``env`` as the robot observes it: :class:`SimulatorState` where the layout is ``state``."""
-        kind = self.layout
-        if kind == "auto":
-            _require_mujoco(self.name, env)
-            kind = (
-                "structure" if _structure_covers(env.unwrapped, env.observation_space.shape[0]) else "state"
-            )
-        return SimulatorState(env) if kind == "state" else env
+        return SimulatorState(env) if self.layout_kind(env) == "state" else env
 
 
 class SimulatorState(gym.ObservationWrapper):
@@ -206,7 +205,9 @@ def robot_spec(name: str) -> Robot:
         if name in (robot.name, robot.env_id):
             return robot
     if name == "gym":
-        raise ValueError("env=gym takes the env's gymnasium id: env.name=<id> (module:Env-v0 imports module first)")
+        raise ValueError(
+            "env=gym takes the env's gymnasium id: env.name=<id> (module:Env-v0 imports module first)"
+        )
     if _gym_spec(name) is not None:
         return Robot(name, name, layout="auto")
     valid = ", ".join(f"{r.name} ({r.env_id})" for r in ROBOTS.values())
