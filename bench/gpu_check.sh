@@ -45,6 +45,9 @@ else  # the same steps, sized for a laptop
   SIZES="1 2" UPDATES=3 CPU_SIZES="1" MLP_K=4 GN_K=2 FRAMES=600
 fi
 echo "cores: $(nproc)"
+if [ "$DEVICE" = cuda ]; then  # every tensor of an update on the GPU (on a CPU the check cannot fail)
+  $PY -m pytest -q -p no:cacheprovider tests/test_device.py 2>&1 | tail -n 3
+fi
 
 echo "== $DEVICE: per-agent SAC updates/s (lone = K one-member stacks in turn; ratios measured in this run)"
 $PY bench/ensemble_throughput.py --device "$DEVICE" --sizes $SIZES --nets mlp mlp64 gn --updates $UPDATES --repeats 3

@@ -71,8 +71,14 @@ def load_policy(run_dir: Path, device="cpu"):
 
 
 def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
-    """Algorithm 1 on one run: ``(R [h, C], info)``."""
+    """Algorithm 1 on one run: ``(R [h, C], info)``.
+
+    The policy is explained in float64, its rollouts included (:func:`rollout_states`): in
+    float32 the episodes, and so the relevance, move by up to ~1 % between CPUs (other matmul
+    kernels: another summation order, amplified by the closed loop); in float64 they agree to
+    ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor, config, frames = load_policy(run_dir)
+    actor = actor.double()
     env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
     states = rollout_states(env, actor, episodes)
     graph = env.entity_graph

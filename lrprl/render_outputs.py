@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrprl.analysis.figures import plt
+from lrprl.analysis.figures import plt, save
 from lrprl.mcap_log import McapWriter
 
 STEP_TOPIC = "/relevance/step"
@@ -66,9 +66,7 @@ def write_timeline(r, rewards, entities, actions, path: Path, info: dict) -> Pat
     axes[-1].set_ylabel("reward", fontsize=7)
     axes[-1].set_xlabel("step")
     fig.suptitle(f"relevance over one episode: {info['run_dir']} (return {info['return']:.2f})", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
     return path
 
 

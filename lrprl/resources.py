@@ -6,8 +6,9 @@ the transition SAC stores (:func:`lrprl.sac.loss.batch_keys`). So a job needs::
 
     mem = base + runs × (per_run + buffer_size × row_bytes)
 
-``row_bytes`` is measured on the robot's env (its fake transition, ``TensorDict.bytes``), not
-guessed. ``base`` covers the interpreter, torch and MuJoCo; ``per_run`` a run's envs and networks.
+``row_bytes`` is measured, not guessed: the bytes per row of the trainer's kind of replay
+buffer (``TensorDictReplayBuffer`` over ``LazyTensorStorage``) once it holds the robot's fake
+transition — the stored keys and what the buffer adds to them (its row index). ``base`` covers the interpreter, torch and MuJoCo; ``per_run`` a run's envs and networks.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ GIB = 2**30
 
 def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=False) -> int:
     """Bytes of one stored transition for ``env`` with ``net`` (``gn`` | ``mlp``)."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
     from lrprl.envs import make_env
     from lrprl.nets.builders import obs_keys
     from lrprl.sac.loss import batch_keys
@@ -26,9 +29,12 @@ def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=Fals
     obs = "graph" if net == "gn" else "flat"
     built = make_env(env, obs=obs, gravity_compensation=gravity_compensation, include_rootx=include_rootx)
     try:
-        return int(built.fake_tensordict().select(*batch_keys(obs_keys(net))).bytes())
+        rows = built.fake_tensordict().select(*batch_keys(obs_keys(net))).expand(2).clone()
     finally:
         built.close()
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(2))
+    buffer.extend(rows)
+    return int(buffer.storage._storage.bytes()) // 2
 
 
 def job_mem_gb(config: dict, base_gb: float = 2.0, per_run_gb: float = 0.25) -> int:

@@ -1,8 +1,9 @@
 """The training code with the device as a parameter: on every device this machine has (the CPU
 here; CUDA where there is one), every tensor the update step touches lives on that device — the
 replay buffers, the stacked networks and their target copies, the optimizer's moments, the GN's
-aggregation matrices — and a batch of updates runs. The GPU check (bench/gpu_check.sh) runs the
-same code on CUDA."""
+aggregation matrices — and a batch of updates runs. It needs a CUDA device: on a CPU-only
+machine every tensor is on the CPU whatever the code does, so the check could not fail there.
+The GPU check (bench/gpu_check.sh) runs it."""
 
 import pytest
 import torch
@@ -15,10 +16,8 @@ from lrprl.sac.loop import Stack, _updates
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
-DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-
-
-@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA (on the CPU it cannot fail)")
+@pytest.mark.parametrize("device", ["cuda"])
 @pytest.mark.parametrize("net", ["mlp", "gn"])
 def test_every_tensor_of_an_update_lives_on_the_device(device, net, tmp_path):
     cfg = plain_config(config("env=walker2d", f"net={net}", f"device={device}"))

@@ -1,18 +1,30 @@
-"""lrprl.resources: the memory a job asks the scheduler for, from its runs' replay buffers."""
-
-import math
+"""lrprl.resources: the memory a job asks the scheduler for, from its runs' replay buffers —
+checked against the bytes a real run's replay buffer takes once it holds its first batch."""
 
 import pytest
+import torch
+from helpers import config
 
 from lrprl.resources import GIB, job_mem_gb, row_bytes
+from lrprl.run import config_hash, plain_config
+from lrprl.sac.loss import batch_keys
+from lrprl.sac.member import open_member
+from lrprl.nets.builders import obs_keys
 
 
 @pytest.mark.parametrize("env,net", [("fetch_reach", "mlp"), ("walker2d", "gn")])
-def test_memory_is_a_base_plus_each_runs_replay_buffer_measured_on_the_env(env, net):
-    row = row_bytes(env, net)
-    assert 100 < row < 2000  # float32 observations (and next), action, reward, done flag
-    config = {"env": {"name": env}, "net": {"kind": net}, "sac": {"buffer_size": 1_000_000}}
-    one = job_mem_gb(config | {"ensemble": {"size": 1, "settings": []}})
-    ten = job_mem_gb(config | {"ensemble": {"size": 5, "settings": ["standard", "block:x"]}})
-    assert one == math.ceil(2.0 + 0.25 + 1_000_000 * row / GIB)
-    assert ten == math.ceil(2.0 + 10 * 0.25 + 10 * 1_000_000 * row / GIB) and ten > one
+def test_a_runs_buffer_takes_what_the_job_asks_for_it(env, net, tmp_path):
+    cfg = plain_config(config(f"env={env}", f"net={net}", "sac.buffer_size=4000"))
+    member = open_member(cfg, config_hash(cfg), tmp_path, None, torch.device("cpu"), [])
+    try:  # the trainer's own buffer, filled as the trainer fills it: its storage is allocated whole
+        rollout = member.env.rollout(10, break_when_any_done=False)
+        member.buffer.extend(rollout.select(*batch_keys(obs_keys(net))))
+        taken = member.buffer.storage._storage.bytes()
+    finally:
+        member.finish("done")
+    assert taken == 4000 * row_bytes(env, net)
+    one = job_mem_gb(cfg | {"ensemble": {"size": 1, "settings": []}})
+    ten = job_mem_gb(cfg | {"ensemble": {"size": 5, "settings": ["standard", "block:x"]}})
+    assert one * GIB >= 2 * GIB + taken and ten * GIB >= 2 * GIB + 10 * taken
+    big = cfg | {"sac": cfg["sac"] | {"buffer_size": 10_000_000}, "ensemble": {"size": 5, "settings": []}}
+    assert job_mem_gb(big) * GIB >= 5 * 2500 * taken  # 10M rows a run: scales with what a buffer holds

@@ -87,8 +87,21 @@ def test_the_stacked_loss_is_torchrls_sacloss(net):
             name = key.removeprefix("module.")
             torch.testing.assert_close(mine[f"{ours}.{name}"], params[key], rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(mine["log_alpha"], ref.log_alpha.data)
-    moments = [s for s in ref_optimizer.state_dict()["state"].values()]
-    assert len(moments) == len(member_state(loss, optimizer, 0)["optimizer"])
+    # Adam's moments, parameter by parameter (SACLoss's names less its module prefixes are ours)
+    ref_moments = {
+        name.replace("module.0.module.", "").replace("module.", ""): ref_optimizer.state[p]
+        for name, p in ref.named_parameters()
+    }
+    ours = member_state(loss, optimizer, 0)["optimizer"]
+    names = [name for name, _ in loss.named_parameters()]
+    assert sorted(names) == sorted(ref_moments) and len(ours) == len(names)
+    for i, name in enumerate(names):
+        for key in ("exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(
+                ours[i][key], ref_moments[name][key].reshape(ours[i][key].shape), rtol=1e-4, atol=1e-8,
+                msg=lambda m, name=name, key=key: f"{name} {key}: {m}",
+            )
+        assert ours[i]["step"].item() == ref_moments[name]["step"].item() == 3
 
 
 def test_bf16_autocast_stays_close_to_fp32():

@@ -24,8 +24,9 @@ CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
 SHORT = ["sac.utd=0.25", "budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
-# ~50 s alone: it reaches the time limit (1 min), SLURM's warning `signal_delay_s` = 55 s ahead
-# arriving 5-35 s after the start (SLURM checks the limits every 30 s)
+# ~50 s alone: it reaches the time limit (1 min), SLURM's warning `signal_delay_s` = 45 s ahead
+# arriving 15-45 s after the start (SLURM checks the limits every 30 s); earlier, a loaded
+# machine can still be importing torch when it comes, before any handler is there to catch it
 LONG = ["sac.utd=0.25", "budget.total_frames=16000", "budget.eval_every=4000", "budget.checkpoint_every=2000"]
 
 
@@ -189,7 +190,7 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     sweep, timed = tmp_path / "sweep", tmp_path / "timed"
     short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
     long = launch(
-        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=55"
+        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=45"
     )
     # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: left alone
     slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from lrprl.analysis import stats
-from lrprl.analysis.figures import bars, plt
+from lrprl.analysis.figures import bars, plt, save
 
 
 def figures(
@@ -56,9 +56,7 @@ def figures(
     scatter.set_xlabel("joint importance (healthy)")
     scatter.set_ylabel("immediate drop")
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / f"adaptation_{tag}.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / f"adaptation_{tag}.png", dpi=110)
     _importance_grid(summary, entities, out / f"adaptation_importance_{tag}.png", title)
     return [f"adaptation_{tag}.png", f"adaptation_importance_{tag}.png"]
 
@@ -87,9 +85,7 @@ def _importance_grid(summary: dict, entities: list[str], path: Path, title: str)
             bottom.legend(fontsize=6)
         bottom.set_title("importance over adaptation")
     fig.suptitle(title + f" — * adjusted paired p ≤ {summary.get('alpha', stats.ALPHA)}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
 
 
 def section(summary: dict, entities: list[str], env: str, net: str, figure_names: list[str]) -> list[str]:

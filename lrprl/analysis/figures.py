@@ -18,6 +18,22 @@ def _label(name: str) -> str:
     return name.replace("_", " ")
 
 
+def save(fig, path, dpi: int = 120):
+    """Write ``fig`` to ``path`` and release it from pyplot; the figure is returned, its artists
+    (titles, labels, texts and their colours) intact for a reader such as a test."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return fig
+
+
+def text_colour(im, value: float) -> str:
+    """Black or white, whichever reads on the cell that ``im`` (an ``AxesImage``) paints for
+    ``value``: by the cell colour's relative luminance (Rec. 709 weights)."""
+    r, g, b, _ = im.cmap(im.norm(value))
+    return "k" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.45 else "w"
+
+
 def heatmap_figure(heat: np.ndarray, actions: Sequence[str], entities: Sequence[str], path, title: str = ""):
     """Figure 1: actions (rows) × entities (columns), each row normalised by its max."""
     heat = np.asarray(heat)
@@ -35,14 +51,12 @@ def heatmap_figure(heat: np.ndarray, actions: Sequence[str], entities: Sequence[
                 f"{heat[i, j]:.2f}",
                 ha="center",
                 va="center",
-                color="w" if heat[i, j] < 0.6 else "k",
+                color=text_colour(im, heat[i, j]),
                 fontsize=8,
             )
     fig.colorbar(im, ax=ax, fraction=0.046)
     ax.set_title(title or "LRP relevance, normalised per action")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save(fig, path)
 
 
 def bars(ax, names, values, errors=None, title="", ylabel="", color="C0"):
@@ -58,9 +72,7 @@ def importance_figure(entities, entity_imp, actions, joint_imp, path, entity_err
     fig, (a, b) = plt.subplots(1, 2, figsize=(4 + 0.5 * (len(entities) + len(actions)), 3.8))
     bars(a, entities, entity_imp, entity_err, "entity importance (observation)", "importance / max")
     bars(b, actions, joint_imp, joint_err, "joint importance (action)", "importance / max", color="C1")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save(fig, path)
 
 
 def importance_over_training_figure(frames, importances: np.ndarray, entities, path):
@@ -72,9 +84,7 @@ def importance_over_training_figure(frames, importances: np.ndarray, entities, p
     ax.set_ylabel("entity importance / max")
     ax.set_title("entity importance while learning")
     ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save(fig, path)
 
 
 def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str, alpha: float = 0.05) -> None:
@@ -87,17 +97,17 @@ def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str, alpha: float 
         for j in range(len(labels)):
             if i != j and not np.isnan(p[i, j]):
                 text = f"{p[i, j]:.2f}" + ("*" if p[i, j] <= alpha else "")
-                ax.text(j, i, text, ha="center", va="center", fontsize=7)
+                ax.text(j, i, text, ha="center", va="center", fontsize=7, color=text_colour(im, p[i, j]))
     ax.set_title(title)
     ax.figure.colorbar(im, ax=ax, fraction=0.046)
 
 
-def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str) -> None:
+def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: str):
     """Figures 2/3: rows = entities (occlusion), joints (blocking); columns = LRP importance,
     normalised final performance with 95 % CI, the adjusted p-value matrix (p ≤ α marked)."""
     rows = [k for k in KINDS if k in summary["tests"]]
     if not rows:
-        return
+        return None
     fig, axes = plt.subplots(len(rows), 3, figsize=(16, 4.6 * len(rows)), squeeze=False)
     for ax_row, kind in zip(axes, rows):
         names = summary["tests"][kind]["settings"]
@@ -130,9 +140,7 @@ def evaluation_figure(summary: dict, relevance: dict | None, path: Path, title: 
         )
         test = summary["tests"][kind]
         alpha = summary.get("alpha", 0.05)
-        title = f"p-values ({summary['method']}, {test['correction']}-adjusted); * adjusted p ≤ {alpha}"
-        p_values(p_ax, np.array(test["p_adjusted"], dtype=float), items, title, alpha)
+        p_title = f"p-values ({summary['method']}, {test['correction']}-adjusted); * adjusted p ≤ {alpha}"
+        p_values(p_ax, np.array(test["p_adjusted"], dtype=float), items, p_title, alpha)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return save(fig, path, dpi=110)

@@ -28,12 +28,33 @@ SIGNS = ("signed", "abs")
 RELEVANCE_TOPIC = "/relevance"
 
 
+class InDtype:
+    """``actor`` run in its own parameters' dtype inside an env of another: its input keys cast
+    to that dtype, the action it writes cast back to the env's (a float64 policy in a float32
+    env). A float32 policy is the actor itself."""
+
+    def __init__(self, actor, action_dtype: torch.dtype):
+        self.actor, self.action_dtype = actor, action_dtype
+        self.dtype = next(actor.parameters()).dtype
+
+    def __call__(self, td):
+        inputs = td.select(*self.actor.in_keys).apply(lambda t: t.to(self.dtype))
+        return td.set("action", self.actor(inputs)["action"].to(self.action_dtype))
+
+
 @torch.no_grad()
 def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
-    """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``."""
+    """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``.
+
+    The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
+    (the env's observations and actions stay float32), so that another CPU's kernels — another
+    summation order in the matmuls — change the actions by ~1e-16 instead of ~1e-7 and the
+    episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
+    dtype = next(actor.parameters()).dtype
+    policy = actor if dtype == env.action_spec.dtype else InDtype(actor, env.action_spec.dtype)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         runs = [
-            env.rollout(max_steps=max_steps, policy=actor, break_when_any_done=True) for _ in range(episodes)
+            env.rollout(max_steps=max_steps, policy=policy, break_when_any_done=True) for _ in range(episodes)
         ]
     return torch.cat(runs, 0)
 

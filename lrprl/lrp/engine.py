@@ -120,7 +120,8 @@ class LRP:
     def __call__(self, td: TensorDictBase) -> Explanation:
         """Explain every state of ``td`` (any batch shape); processed ``chunk_size`` states at a time.
 
-        Relevance is computed in the policy's dtype (``policy.double()`` for float64)."""
+        Relevance is computed in the policy's dtype (``policy.double()`` for float64): the
+        states are cast to it."""
         flat = td.reshape(-1)
         n = flat.shape[0]
         if n <= self.chunk_size:
@@ -140,7 +141,8 @@ class LRP:
             keys = {"edges": EDGES, "nodes": NODES, "globals": GLOBALS}
         else:
             keys = {"observation": "observation"}
-        inputs = [td.get(k) for k in keys.values()]
+        dtype = next(policy.parameters()).dtype
+        inputs = [td.get(k).to(dtype) for k in keys.values()]
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
         explained = loc if self.seed_at == "mean" else torch.tanh(loc)
