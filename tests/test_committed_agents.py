@@ -1,6 +1,11 @@
 """Committed trained agents (``docs/results/<study>/<agents>/seed*/``: result.json + actor.pt):
 ``lrprl-explain`` over them, without training, gives back their committed explanation
-(``<agents>_explained/relevance.json``) — what ``make explain-agents`` does on a fresh clone."""
+(``<agents>_explained/relevance.json``) — what ``make explain-agents`` does on a fresh clone —
+on this CPU's matmul kernels and on MKL's other code paths (``MKL_CBWR``: what another x86-64
+CPU runs). Explanations are float64 (lrprl.explain.explain_run): measured, the re-explained
+relevance moves by at most 6.5e-10 (relative) between the native, COMPATIBLE and AVX2 paths (in
+float32 it moved by up to 1 %: a float32 policy's episodes diverge between kernels), so
+``rtol=1e-7`` leaves a margin of 150."""
 
 import json
 import os
@@ -15,8 +20,16 @@ ROOT = Path(__file__).resolve().parents[1]
 EXPLAINED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_explained/relevance.json"))
 
 
-@pytest.mark.parametrize("explained", EXPLAINED, ids=lambda p: f"{p.parent.name}/{p.name}")
-def test_committed_agents_explain_again_to_their_committed_relevance(explained, tmp_path):
+# every MKL path for the MLP agents (the ones a float32 rollout was sensitive for), native for all
+CASES = [(e, "native") for e in EXPLAINED] + [
+    (e, path) for e in EXPLAINED if e.name.startswith("mlp") for path in ("COMPATIBLE", "AVX2")
+]
+
+
+@pytest.mark.parametrize(
+    "explained,mkl_path", CASES, ids=lambda v: f"{v.parent.name}/{v.name}" if isinstance(v, Path) else v
+)
+def test_committed_agents_explain_again_to_their_committed_relevance(explained, mkl_path, tmp_path):
     committed = json.loads((explained / "relevance.json").read_text())
     agents = explained.parent / explained.name.removesuffix("_explained")
     assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents  # weights alone, no checkpoints
@@ -30,11 +43,13 @@ def test_committed_agents_explain_again_to_their_committed_relevance(explained, 
         "training=false",
         f"out={tmp_path}",
     ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    env = {k: v for k, v in os.environ.items() if k != "MKL_CBWR"}
+    env |= {} if mkl_path == "native" else {"MKL_CBWR": mkl_path}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     again = json.loads((tmp_path / "relevance.json").read_text())
     assert [r["run_dir"] for r in again["per_run"]] == [r["run_dir"] for r in committed["per_run"]]
     for key in ("relevance", "heatmap", "entity_importance", "joint_importance"):
-        np.testing.assert_allclose(again[key], committed[key], rtol=1e-5, atol=1e-9, err_msg=key)
+        np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
     assert again["reading"] == committed["reading"]
     assert "heatmap: goal the top entity" in proc.stdout
