@@ -11,7 +11,7 @@ from hydra.core.hydra_config import HydraConfig
 from lrprl.apps import one_line_errors
 from lrprl.config import register
 
-CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")  # lrprl/conf: package data (the top-level conf/ links to it)
 register()
 
 

@@ -1,0 +1,34 @@
+"""Command-line apps: lrprl-train, lrprl-explain, lrprl-report (Hydra) and lrprl-inspect."""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+
+@contextmanager
+def one_line_errors(app: str, errors: tuple[type[BaseException], ...], reraise: bool = False):
+    """Turn the user's errors (bad input, a locked or conflicting run) into one line on stderr and
+    exit status 1; ``HYDRA_FULL_ERROR=1`` (Hydra's convention) or ``reraise`` (a multirun job,
+    whose failure Hydra must record without stopping the sweep) keeps the exception."""
+    try:
+        yield
+    except errors as e:
+        if reraise or os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        raise SystemExit(f"{app}: {e}") from None
+
+
+def check_output_dir(path, option: str) -> Path:
+    """``path`` if the app can create it (or write into it) as a directory, checked before the
+    app writes anything anywhere; a ``ValueError`` naming the obstacle otherwise."""
+    path = Path(path)
+    for parent in [path, *path.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{option}={path}: {parent} is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ValueError(f"{option}={path}: {parent} is not writable")
+            break
+    return path

@@ -1,0 +1,47 @@
+"""``lrprl-explain``: LRP heatmap and importances of trained runs. See conf/explain.yaml."""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import OmegaConf
+
+from lrprl.apps import check_output_dir, one_line_errors
+from lrprl.apps.schemas import explain_dir
+from lrprl.apps.train import CONF_DIR
+from lrprl.config import register
+
+register()
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="explain")
+def main(cfg) -> None:
+    import torch
+
+    from lrprl.analysis.heatmap_reading import describe
+    from lrprl.checkpoint import CheckpointError
+    from lrprl.explain import explain, importance_over_training
+    from lrprl.lrp import make_rule
+
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError, CheckpointError)):
+        out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
+        rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
+        rule = make_rule(rule.pop("name"), **rule)
+        report = explain(
+            list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name
+        )
+    print(
+        f"explained {len(report['per_run'])} run(s) of {report['env']} ({report['net']}); skipped {len(report['skipped'])}"
+    )
+    for entity, imp in zip(report["entities"], report["entity_importance"]):
+        print(f"  {entity:<14} {imp:5.2f} {'#' * round(20 * imp)}")
+    for line in describe(report["reading"], report["actions"]):  # the paper's Figure 1 readings
+        print(f"  heatmap: {line}")
+    if cfg.training and importance_over_training(list(cfg.runs), out):
+        print(f"  importance over training -> {out / 'importance_over_training.png'}")
+    print(f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""The schemas of the analysis apps (``lrprl-explain``, ``lrprl-report``, ``lrprl-video``),
+mirrored by ``conf/explain.yaml``, ``conf/report.yaml`` and ``conf/video.yaml``; the training
+schema is :mod:`lrprl.config`'s."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+from lrprl.config import RuleConfig, SeedAt, Sign
+
+
+@dataclass
+class ExplainConfig:
+    runs: list[str] = field(default_factory=list)  # run directories and/or sweep directories
+    episodes: int = 20  # per run (paper: 10 seeds × 20 episodes)
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    sign: Sign = Sign.signed
+    seed_at: SeedAt = SeedAt.mean  # where relevance starts: mean | action
+    out: str | None = None  # default: <the single run or sweep>/explain
+    log_to_runs: bool = True  # add the result to each run's run.mcap (/relevance)
+    training: bool = True  # also plot importance over training from /relevance logged while training
+    torch_threads: int = 0
+
+
+@dataclass
+class VideoConfig:
+    run: str | None = None  # a trained run directory
+    action: str = "all"  # colour by one action's relevance, or all = the sum of |R| over actions
+    out: str | None = None  # default: <run>/video
+    height: int = 240
+    width: int = 320
+    fps: int = 20
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    seed_at: SeedAt = SeedAt.mean
+
+
+class Test(Enum):
+    welch = "welch"
+    student_curves = "student_curves"
+
+
+class Correction(Enum):
+    holm = "holm"  # Holm's step-down: the family-wise error rate
+    bh = "bh"  # Benjamini–Hochberg: the false discovery rate
+    none = "none"
+
+
+@dataclass
+class ReportConfig:
+    sweeps: list[str] = field(default_factory=list)
+    relevance: str | None = None
+    test: Test = Test.welch
+    correction: Correction = Correction.holm  # of each family of p-values
+    alpha: float = 0.05  # significance level of the adjusted p-values and of the seeds-needed figure
+    out: str | None = None
+
+
+def report_dir(out, sweeps) -> str:
+    if out:
+        return str(out)
+    if sweeps:
+        return f"{sweeps[0]}/report"
+    raise ValueError(
+        "no sweep given; usage: lrprl-report sweeps=[DIR,...] [relevance=FILE] [test=welch] [out=DIR]"
+    )
+
+
+def explain_dir(out, runs) -> str:
+    """Where lrprl-explain writes: ``out``, else ``<first run or sweep>/explain``."""
+    if out:
+        return str(out)
+    if runs:
+        return f"{runs[0]}/explain"
+    raise ValueError(
+        "lrprl-explain needs runs=[DIR,...]; usage: lrprl-explain runs=[DIR,...] (run or sweep directories) [episodes=20] [out=DIR]"
+    )

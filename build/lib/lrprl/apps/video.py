@@ -1,0 +1,50 @@
+"""``lrprl-video``: one episode of a trained run rendered with each entity coloured by its LRP
+relevance, and relevance over time. See conf/video.yaml and lrprl/render.py."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports MuJoCo: headless rendering
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import hydra  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from lrprl.apps import check_output_dir, one_line_errors  # noqa: E402
+from lrprl.apps.train import CONF_DIR  # noqa: E402
+from lrprl.config import register  # noqa: E402
+
+register()
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="video")
+def main(cfg) -> None:
+    from lrprl.checkpoint import CheckpointError
+    from lrprl.lrp import make_rule
+    from lrprl.render import NoRenderer, render_episode
+
+    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError, CheckpointError, NoRenderer)):
+        if not cfg.run:
+            raise ValueError("usage: lrprl-video run=DIR [action=all|<action>] [out=DIR]")
+        if not (Path(cfg.run) / "result.json").is_file():
+            raise FileNotFoundError(f"run={cfg.run}: no trained run there (no result.json)")
+        out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
+        rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
+        rule = make_rule(rule.pop("name"), **rule)
+        start = time.perf_counter()
+        info = render_episode(
+            cfg.run, out, cfg.action, cfg.height, cfg.width, cfg.fps, rule, cfg.seed_at.name
+        )
+    print(
+        f"{info['steps']} steps, return {info['return']:.2f}, coloured by {info['action']} ({time.perf_counter() - start:.1f} s)"
+    )
+    for f in info["files"]:
+        print(f"-> {f}")
+
+
+if __name__ == "__main__":
+    main()

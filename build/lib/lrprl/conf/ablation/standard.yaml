@@ -1,0 +1,1 @@
+kind: standard   # no ablation: the paper's standard agent

@@ -1,0 +1,2 @@
+kind: mlp
+mlp_hidden: [256, 256]

@@ -1,0 +1,262 @@
+"""Hydra structured configs: the schema every ``conf/`` file and command-line override is checked against.
+
+The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablation``
+(lrprl.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
+(run lengths), ``explain`` (lrprl.lrp, for relevance logged during training).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from enum import Enum
+
+from hydra.core.config_store import ConfigStore
+
+from lrprl.setting import of_config
+
+
+class NetKind(Enum):
+    gn = "gn"
+    mlp = "mlp"
+
+
+class AblationKind(Enum):
+    standard = "standard"
+    occlude = "occlude"
+    block = "block"
+
+
+class BlockMode(Enum):
+    lock = "lock"  # locked at the reset angle
+    lock_at_zero = "lock_at_zero"  # locked at q = 0 (the authors' code)
+    zero_torque = "zero_torque"
+
+
+@dataclass
+class EnvConfig:
+    # a robot of the registry (lrprl.envs.robots: walker2d, fetch_reach, hopper, half_cheetah, ant),
+    # by name or gymnasium id, or the id of any gymnasium MuJoCo env (module:Env-v0 imports module)
+    name: str = "fetch_reach"
+    max_episode_steps: int | None = None  # None: the env's own limit (Walker2d 1000, FetchReach 50)
+    gravity_compensation: bool = False  # fetch_reach only
+    include_rootx: bool = (
+        False  # locomotion robots: observe the root's absolute x (Walker2d: the authors' 18 dims)
+    )
+
+
+@dataclass
+class NetConfig:
+    kind: NetKind = NetKind.gn
+    gn_hidden: list[int] = field(default_factory=lambda: [256, 128])
+    mlp_hidden: list[int] = field(default_factory=lambda: [256, 256])
+
+
+@dataclass
+class AblationConfig:
+    kind: AblationKind = AblationKind.standard
+    entities: list[str] = field(default_factory=list)  # occlude: entity names
+    joints: list[str] = field(default_factory=list)  # block: joint names
+    mode: BlockMode = BlockMode.lock
+
+
+class Precision(Enum):
+    fp32 = "fp32"
+    bf16 = "bf16"  # autocast of the networks' matmuls (lrprl.sac.member_axis.autocast)
+
+
+@dataclass
+class SACConfig:
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    utd: float = 1.0  # gradient updates per environment frame
+    alpha_init: float = 1.0
+    # SAC's entropy target; null = -|A| (SAC's default). The authors' -|A| in their ±0.5 action
+    # units is -|A|(1 - ln 2) in ours (±1): -2.15 for FetchReachJoint
+    target_entropy: float | None = None
+    precision: Precision = Precision.fp32
+
+
+@dataclass
+class EnsembleConfig:
+    # K: the job of seed s trains seeds s … s+K−1 together in one process (lrprl.sac.loop), each
+    # member its own run directory <setting>/seed<k>; 1 = one run per process
+    size: int = 1
+    # settings trained together by one job, each x `size` seeds (their networks must have one
+    # shape: ${lrprl.setting_packs:...} groups them so); empty = the job's `setting` alone
+    settings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class BudgetConfig:
+    total_frames: int = 20_000
+    init_random_frames: int = 2_000
+    frames_per_batch: int = 50
+    eval_every: int = 2_000  # 0: no evaluation
+    eval_episodes: int = 10
+    checkpoint_every: int = 5_000
+    final_k: int = 3  # final performance = mean eval return over the last K evaluations
+
+
+class RuleName(Enum):
+    epsilon = "epsilon"
+    alphabeta = "alphabeta"
+    zplus = "zplus"
+
+
+class Sign(Enum):
+    signed = "signed"
+    abs = "abs"
+
+
+class SeedAt(Enum):
+    mean = "mean"  # the pre-tanh mean μ (the authors' code)
+    action = "action"  # the executed action tanh(μ) (Algorithm 1's a_t)
+
+
+@dataclass
+class RuleConfig:
+    name: RuleName = RuleName.epsilon
+    epsilon: float = 1e-9  # ε → 0 is LRP-0 (the authors' ≈1e-16)
+    alpha: float = 2.0  # αβ-rule, α − β = 1
+    beta: float = 1.0
+    bias: str = "absorb"  # absorb | spread
+
+
+@dataclass
+class TrainingExplainConfig:
+    """LRP of the eval episodes at every evaluation (``explain_during_training=true``)."""
+
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    sign: Sign = Sign.signed
+    seed_at: SeedAt = SeedAt.mean
+
+
+@dataclass
+class TrainConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    net: NetConfig = field(default_factory=NetConfig)
+    ablation: AblationConfig = field(default_factory=AblationConfig)
+    # the sweepable form of an ablation: standard | occlude:<entity> | block:<joint> ('' = use ablation)
+    setting: str = ""
+    sac: SACConfig = field(default_factory=SACConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    seed: int = 0
+    device: str = "auto"  # auto (CUDA where present) | cpu | cuda | cuda:N
+    torch_threads: int = 0  # 0: leave torch's default
+    progress: bool = True
+    explain_during_training: bool = False  # LRP of the eval episodes at every evaluation → /relevance
+    explain: TrainingExplainConfig = field(default_factory=TrainingExplainConfig)
+    # fault adaptation: start from a trained run's actor, critics and temperature (a run directory,
+    # or a sweep directory holding <env>/<net>/standard/seed<seed>); null = from scratch
+    init_from: str | None = None
+    init_buffer: str = "empty"  # empty (the old transitions follow the old dynamics) | keep
+    ensemble: EnsembleConfig = field(default_factory=EnsembleConfig)
+    sweep_name: str = "default"  # multiruns land in multirun/<sweep_name>/ (fixed, so a re-run resumes)
+
+
+def member_configs(config: dict) -> list[dict]:
+    """The runs a job trains, each as the config it has when trained alone: every setting of
+    ``ensemble.settings`` (else the job's own ``setting``) x seeds ``seed … seed + size − 1``."""
+    ensemble = config.get("ensemble") or {}
+    settings = list(ensemble.get("settings") or [])
+    seeds = range(config["seed"], config["seed"] + ensemble.get("size", 1))
+    if not settings:
+        return [copy.deepcopy(config) | {"seed": s} for s in seeds]
+    if config.get("setting") != settings[0]:
+        raise ValueError(
+            f"setting={config.get('setting')!r} must be ensemble.settings' first, {settings[0]!r} "
+            "(it names the job's directory); e.g. setting='${ensemble.settings.0}'"
+        )
+    return [copy.deepcopy(config) | {"setting": st, "seed": s} for st in settings for s in seeds]
+
+
+def check_one_shape(configs: list[dict]) -> None:
+    """A ``ValueError`` unless every config's networks have one shape (an ensemble stacks them)."""
+    from lrprl.envs.entities import entity_graph
+    from lrprl.setting import shape_key
+
+    shapes: dict[tuple, list[str]] = {}
+    for c in configs:
+        graph = entity_graph(c["env"]["name"], bool(c["env"].get("include_rootx")))
+        setting = of_config(c)
+        shapes.setdefault(shape_key(graph, setting, c["net"]["kind"]), []).append(str(setting))
+    if len(shapes) > 1:
+        groups = " | ".join(", ".join(dict.fromkeys(v)) for v in shapes.values())
+        raise ValueError(
+            f"ensemble.settings mixes network shapes ({groups}); pack only settings of one shape, "
+            "as ${lrprl.setting_packs:<env>,<net>} does"
+        )
+
+
+def resolve_device(name: str):
+    """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N`` as a ``torch.device``; a
+    ``ValueError`` for a device this machine does not have."""
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N") from None
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"unsupported device {name!r}; valid: auto, cpu, cuda, cuda:N")
+    if device.type == "cuda" and (device.index or 0) >= torch.cuda.device_count():
+        raise ValueError(f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)")
+    return device
+
+
+def check_train(config: dict) -> None:
+    """Ranges the schema's types cannot express; a ``ValueError`` naming the first bad value."""
+    b, sac, net, env = config["budget"], config["sac"], config["net"], config["env"]
+    rules = [
+        (b["total_frames"] >= 1, "budget.total_frames must be >= 1"),
+        (
+            1 <= b["frames_per_batch"] <= b["total_frames"],
+            "budget.frames_per_batch must be in [1, budget.total_frames]",
+        ),
+        (b["init_random_frames"] >= 0, "budget.init_random_frames must be >= 0"),
+        (
+            b["eval_every"] >= 0 and b["checkpoint_every"] >= 0,
+            "budget.eval_every and checkpoint_every must be >= 0",
+        ),
+        (b["eval_episodes"] >= 1, "budget.eval_episodes must be >= 1"),
+        (b["final_k"] >= 1, "budget.final_k must be >= 1"),
+        (
+            env["max_episode_steps"] is None or env["max_episode_steps"] >= 1,
+            "env.max_episode_steps must be >= 1 (or null)",
+        ),
+        (sac["batch_size"] >= 1, "sac.batch_size must be >= 1"),
+        (sac["buffer_size"] >= sac["batch_size"], "sac.buffer_size must be >= sac.batch_size"),
+        (sac["lr"] > 0, "sac.lr must be > 0"),
+        (0 < sac["gamma"] <= 1 and 0 < sac["tau"] <= 1, "sac.gamma and sac.tau must be in (0, 1]"),
+        (sac["utd"] > 0 and sac["alpha_init"] > 0, "sac.utd and sac.alpha_init must be > 0"),
+        (
+            len(net["gn_hidden"]) == 2 and min(net["gn_hidden"]) >= 1,
+            "net.gn_hidden must be two widths >= 1, e.g. [256,128]",
+        ),
+        (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
+        (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
+        (config.get("init_buffer", "empty") in ("empty", "keep"), "init_buffer must be empty or keep"),
+        (config.get("ensemble", {}).get("size", 1) >= 1, "ensemble.size must be >= 1"),
+    ]
+    for ok, message in rules:
+        if not ok:
+            raise ValueError(message)
+
+
+def register() -> None:
+    """Register the schemas (``train_schema``, ``explain_schema``, ``report_schema``) and the
+    ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
+    from lrprl.apps.schemas import ExplainConfig, ReportConfig, VideoConfig
+    from lrprl.resolvers import register_resolvers
+
+    ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+    ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
+    ConfigStore.instance().store(name="report_schema", node=ReportConfig)
+    ConfigStore.instance().store(name="video_schema", node=VideoConfig)
+    register_resolvers()

@@ -1,0 +1,254 @@
+"""Phase one, second half: explain trained policies with LRP (Algorithm 1) and aggregate seeds.
+
+For every run directory: load the final policy (its checkpoint, or its ``actor.pt``), run ``episodes``
+deterministic episodes in the run's own environment (ablations included), explain every visited
+state, average (Algorithm 1). Across runs (seeds) the matrices are averaged; the heatmap and the
+importances of that mean are reported, with the per-seed values beside them.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lrprl import checkpoint
+from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
+from lrprl.analysis.heatmap_reading import read_heatmap
+from lrprl.envs import env_kwargs, make_env
+from lrprl.lrp import make_rule
+from lrprl.lrp.algorithm import (
+    RELEVANCE_TOPIC,
+    algorithm1,
+    relevance_message,
+    rollout_states,
+    scores,
+)
+from lrprl.mcap_log import read_log, rewrite_log
+from lrprl.nets.builders import build_actor
+from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, find_runs, read_result
+
+EXPLAIN_SEED_OFFSET = 2_000_029
+
+
+def load_policy(run_dir: Path, device="cpu"):
+    """``(actor, config, frames)`` of a trained run, from its newest readable checkpoint, or where
+    it has none from its ``actor.pt`` (a done run's final policy; a committed study ships only
+    that and ``result.json``); builds only the actor (and one env for its specs)."""
+    result = read_result(run_dir)
+    if result is None:
+        raise ValueError(f"{run_dir}: no readable {RESULT}")
+    config = result["config"]
+    ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
+    if ckpt is None and not (Path(run_dir) / POLICY).is_file():
+        raise ValueError(f"{run_dir}: no checkpoint and no {POLICY}")
+    env = make_env(**env_kwargs(config))
+    net = config["net"]
+    actor = build_actor(
+        net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
+    )
+    env.close()
+    if ckpt is None:
+        try:
+            actor.load_state_dict(torch.load(Path(run_dir) / POLICY, weights_only=True))
+        except (OSError, RuntimeError, pickle.UnpicklingError) as e:
+            raise checkpoint.CheckpointError(f"{run_dir / POLICY} is not a policy of this run: {e}") from e
+        return actor.to(device), config, int(result["frames"])
+    saved = checkpoint.load_state(ckpt)
+    if "actor" in saved:
+        actor.load_state_dict(saved["actor"])
+    elif "loss" in saved:  # lrprl 0.1: TorchRL SACLoss's state, the actor's under this prefix
+        prefix = "actor_network_params."
+        actor.load_state_dict(
+            {k.removeprefix(prefix): v for k, v in saved["loss"].items() if k.startswith(prefix)}
+        )
+    else:
+        raise checkpoint.CheckpointError(f"checkpoint {ckpt} holds no policy")
+    return actor.to(device), config, int(ckpt.name)
+
+
+def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
+    """Algorithm 1 on one run: ``(R [h, C], info)``.
+
+    The policy is explained in float64, its rollouts included (:func:`rollout_states`): in
+    float32 the episodes, and so the relevance, move by up to ~1 % between CPUs (other matmul
+    kernels: another summation order, amplified by the closed loop); in float64 they agree to
+    ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
+    actor, config, frames = load_policy(run_dir)
+    actor = actor.double()
+    env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
+    states = rollout_states(env, actor, episodes)
+    graph = env.entity_graph
+    r = algorithm1(actor, graph, states, rule, sign, seed_at)
+    info = {
+        "run_dir": str(run_dir),
+        "seed": config["seed"],
+        "frames": frames,
+        "steps": int(states.shape[0]),
+        "env": config["env"]["name"],
+        "net": config["net"]["kind"],
+        "actions": list(graph.action_names),
+        "entities": list(graph.entities),
+    }
+    return r, info
+
+
+def log_relevance(run_dir: Path, message: dict) -> None:
+    """Add a ``/relevance`` message to a finished run log (rewritten crash-safely)."""
+    writer, _ = rewrite_log(Path(run_dir) / LOG)
+    writer.log(RELEVANCE_TOPIC, message)
+    writer.close()
+
+
+def during_training(config: dict):
+    """The ``on_eval`` callbacks of a run config: with ``explain_during_training``, Algorithm 1
+    on each evaluation's states with the configured rule (``explain.*``), logged to ``/relevance``;
+    the importances also go into the evaluation's entry of the eval curve (``result.json``)."""
+    if not config.get("explain_during_training"):
+        return []
+    settings = config["explain"]
+    rule = dict(settings["rule"])
+    rule = make_rule(rule.pop("name"), **rule)
+
+    def log_relevance_of(frames, states, actor, graph, writer):
+        r = algorithm1(actor, graph, states, rule, settings["sign"], settings["seed_at"])
+        message = relevance_message(r, frames, graph.action_names, graph.entities, source="training")
+        writer.log(RELEVANCE_TOPIC, message)
+        return {k: message[k] for k in ("entity_importance", "joint_importance")}  # into the eval curve
+
+    return [log_relevance_of]
+
+
+def explain(
+    runs,
+    out: Path,
+    episodes: int = 20,
+    rule=None,
+    sign: str = "signed",
+    log_to_runs: bool = True,
+    seed_at: str = "mean",
+) -> dict:
+    """Explain every run found under ``runs``; write relevance.json/.npz and the figures in ``out``."""
+    rule = rule or make_rule("epsilon")
+    matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)  # only once there is something to write
+    report = _relevance_report(matrices, infos, skipped)
+    report.update(
+        rule=vars(rule) | {"name": type(rule).__name__}, sign=sign, seed_at=seed_at, episodes=episodes
+    )
+    _write(out, report, torch.stack(matrices))
+    return report
+
+
+def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
+    """Algorithm 1 on every done run: ``(matrices, infos, skipped)``; skipped runs say why."""
+    matrices, infos, skipped = [], [], []
+    for run_dir in find_runs(runs):
+        result = read_result(run_dir) or {}
+        if result.get("status") != "done":
+            skipped.append(
+                {"run_dir": str(run_dir), "reason": f"status {result.get('status', 'unreadable')}"}
+            )
+            continue
+        try:
+            r, info = explain_run(run_dir, episodes, rule, sign, seed_at)
+        except (ValueError, checkpoint.CheckpointError) as e:
+            skipped.append({"run_dir": str(run_dir), "reason": str(e)})
+            continue
+        if infos and (info["actions"], info["entities"]) != (infos[0]["actions"], infos[0]["entities"]):
+            skipped.append(
+                {"run_dir": str(run_dir), "reason": "different actions/entities from the first run"}
+            )
+            continue
+        matrices.append(r)
+        infos.append(info)
+        if log_to_runs:
+            message = relevance_message(
+                r,
+                info["frames"],
+                info["actions"],
+                info["entities"],
+                episodes=episodes,
+                source="lrprl-explain",
+            )
+            log_relevance(run_dir, message)
+    if not matrices:
+        raise ValueError(f"no explainable run under {list(map(str, runs))}: {skipped}")
+    return matrices, infos, skipped
+
+
+def _relevance_report(matrices, infos, skipped) -> dict:
+    """``relevance.json``: the seed-mean matrix, its scores, and each seed's own."""
+    mean = torch.stack(matrices).mean(0)
+    views = scores(mean)
+    return {
+        "env": infos[0]["env"],
+        "net": infos[0]["net"],
+        "actions": infos[0]["actions"],
+        "entities": infos[0]["entities"],
+        "relevance": mean.tolist(),
+        **views,
+        "reading": read_heatmap(views["heatmap"], infos[0]["actions"], infos[0]["entities"]),
+        "per_run": [
+            info | {"relevance": m.tolist()} | {k: v for k, v in scores(m).items() if k != "heatmap"}
+            for info, m in zip(infos, matrices)
+        ],
+        "skipped": skipped,
+    }
+
+
+def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
+    """relevance.json, relevance.npz, heatmap.png, importance.png (error bars: std over seeds)."""
+    (out / "relevance.json").write_text(json.dumps(report, indent=2))
+    actions, entities = report["actions"], report["entities"]
+    arrays = {
+        k: np.asarray(report[k]) for k in ("relevance", "heatmap", "entity_importance", "joint_importance")
+    }
+    np.savez(
+        out / "relevance.npz",
+        per_run=per_run.numpy(),
+        actions=np.asarray(actions),
+        entities=np.asarray(entities),
+        **arrays,
+    )
+    n = len(per_run)
+    title = f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {report['episodes']} episodes"
+    heatmap_figure(arrays["heatmap"], actions, entities, out / "heatmap.png", title)
+    spread = {
+        k: np.std([r[k] for r in report["per_run"]], axis=0, ddof=1) if n > 1 else None
+        for k in ("entity_importance", "joint_importance")
+    }
+    importance_figure(
+        entities,
+        report["entity_importance"],
+        actions,
+        report["joint_importance"],
+        out / "importance.png",
+        spread["entity_importance"],
+        spread["joint_importance"],
+    )
+
+
+def importance_over_training(runs, out: Path) -> Path | None:
+    """Plot entity importance against frames from the ``/relevance`` messages logged during training."""
+    curves = {}
+    entities = None
+    for run_dir in find_runs(runs):
+        if not (Path(run_dir) / LOG).is_file():
+            continue
+        log = read_log(Path(run_dir) / LOG)
+        msgs = [m for m in log.topic(RELEVANCE_TOPIC) if m.get("source") == "training"]
+        for m in msgs:
+            curves.setdefault(m["frame"], []).append(m["entity_importance"])
+            entities = m["entities"]
+    if not curves:
+        return None
+    frames = sorted(curves)
+    mean = np.array([np.mean(curves[f], axis=0) for f in frames])
+    path = Path(out) / "importance_over_training.png"
+    importance_over_training_figure(frames, mean, entities, path)
+    return path

@@ -1,0 +1,114 @@
+"""Algorithm 1 of the paper and the importance scores of §3 / Figure 1.
+
+Algorithm 1: run N episodes of the deterministic policy ``a_t = μ(s_t)`` (:func:`rollout_states`);
+at every step explain each action element, ``R^(i)_c += LRP(μ(s_t) ⊙ e_i)``; return
+``R^(i)_c / (T × N)`` — here the mean over every visited state (episodes may end early)
+(:func:`algorithm1`). Across seeds the per-seed matrices are averaged. All visited states are
+explained in one batched LRP pass.
+
+Sign convention (a real choice, docs/explanation.md): ``signed`` (default, as the authors) averages the
+signed relevance and takes magnitudes only when normalising; ``abs`` averages ``|R|`` per step,
+so opposite-signed contributions cannot cancel.
+
+Scores of a relevance matrix ``R[i, c]`` (action i, entity c):
+
+* heatmap (Figure 1):   ``H[i, c] = |R[i, c]| / max_c' |R[i, c']|``         (per action)
+* entity importance:    ``I_c = |mean_i R[i, c]|``, divided by ``max_c I_c``
+* joint importance:     ``J_i = |mean_c R[i, c]|``, divided by ``max_i J_i``
+"""
+
+from __future__ import annotations
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from lrprl.lrp.engine import LRP
+
+SIGNS = ("signed", "abs")
+RELEVANCE_TOPIC = "/relevance"
+
+
+class InDtype:
+    """``actor`` run in its own parameters' dtype inside an env of another: its input keys cast
+    to that dtype, the action it writes cast back to the env's (a float64 policy in a float32
+    env). A float32 policy is the actor itself."""
+
+    def __init__(self, actor, action_dtype: torch.dtype):
+        self.actor, self.action_dtype = actor, action_dtype
+        self.dtype = next(actor.parameters()).dtype
+
+    def __call__(self, td):
+        inputs = td.select(*self.actor.in_keys).apply(lambda t: t.to(self.dtype))
+        return td.set("action", self.actor(inputs)["action"].to(self.action_dtype))
+
+
+@torch.no_grad()
+def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
+    """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``.
+
+    The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
+    (the env's observations and actions stay float32), so that another CPU's kernels — another
+    summation order in the matmuls — change the actions by ~1e-16 instead of ~1e-7 and the
+    episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
+    dtype = next(actor.parameters()).dtype
+    policy = actor if dtype == env.action_spec.dtype else InDtype(actor, env.action_spec.dtype)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        runs = [
+            env.rollout(max_steps=max_steps, policy=policy, break_when_any_done=True) for _ in range(episodes)
+        ]
+    return torch.cat(runs, 0)
+
+
+def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
+    """Line 13: the mean over steps of ``R`` (``sign="abs"``: of ``|R|``)."""
+    if sign not in SIGNS:
+        raise ValueError(f"unknown sign convention {sign!r}; valid: {', '.join(SIGNS)}")
+    return (per_step.abs() if sign == "abs" else per_step).mean(0)
+
+
+def algorithm1(actor, graph, states, rule=None, sign: str = "signed", seed_at: str = "mean") -> torch.Tensor:
+    """Algorithm 1 on the states a policy visited (``rollout_states``): the ``[h, C]`` matrix."""
+    lrp = LRP(actor, graph, rule, track_absorbed=False, seed_at=seed_at)
+    return average(lrp(states).entities, sign)
+
+
+def _normalise(v: torch.Tensor) -> torch.Tensor:
+    m = v.max()
+    return v / m if m > 0 else v
+
+
+def heatmap(r: torch.Tensor) -> torch.Tensor:
+    """Figure 1: ``|R|`` normalised per action (row) by its maximum."""
+    a = r.abs()
+    return a / a.amax(-1, keepdim=True).clamp_min(torch.finfo(a.dtype).tiny)
+
+
+def entity_importance(r: torch.Tensor) -> torch.Tensor:
+    return _normalise(r.mean(0).abs())
+
+
+def joint_importance(r: torch.Tensor) -> torch.Tensor:
+    return _normalise(r.mean(1).abs())
+
+
+def scores(r: torch.Tensor) -> dict[str, list]:
+    """The normalised views of a relevance matrix, as lists (JSON-ready)."""
+    return {
+        "heatmap": heatmap(r).tolist(),
+        "entity_importance": entity_importance(r).tolist(),
+        "joint_importance": joint_importance(r).tolist(),
+    }
+
+
+def relevance_message(r: torch.Tensor, frame: int, actions, entities, **extra) -> dict:
+    """A ``/relevance`` MCAP message: the flattened matrix, its shape and names, the importances."""
+    return {
+        "frame": frame,
+        "relevance": r.reshape(-1).tolist(),
+        "shape": list(r.shape),
+        "actions": list(actions),
+        "entities": list(entities),
+        "entity_importance": entity_importance(r).tolist(),
+        "joint_importance": joint_importance(r).tolist(),
+        **extra,
+    }

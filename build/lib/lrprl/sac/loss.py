@@ -1,0 +1,167 @@
+"""The SAC loss of K independent agents at once, along a leading member axis.
+
+TorchRL ``SACLoss``'s (v2: twin Q, no value net, automatic temperature), term for term, for
+member k on its own batch ``(s, a, r, s', terminated)`` and its own draws ε', ε::
+
+    a' = tanh(μ(s') + σ(s') ε'),   ã = tanh(μ(s) + σ(s) ε),     ε', ε ~ N(0, I)
+    y     = r + γ (1 − terminated) min_i (Q̄_i(s', a') − α log π(a'|s'))   (TD(0), no gradient)
+    J_Q   = mean_b Σ_i (Q_i(s, a) − y)²
+    J_π   = mean_b (α log π(ã|s) − min_i Q_i(s, ã))                         (Q detached)
+    J_α   = mean_b (−log α · (log π(ã|s) + H̄)),    α = exp(log α) detached elsewhere
+    θ̄ ← θ̄ + τ (θ − θ̄)                                   (TorchRL ``SoftUpdate`` on this loss)
+
+The draws are inputs (``noise`` and ``("next", "noise")``), not taken inside the loss: each
+member draws them from its own generator, so a seed trains the same in an ensemble of any size
+(``SACLoss`` under ``vmap`` would draw every member's ε from one shared stream). With the same
+batch and draws the losses and gradients are ``SACLoss``'s (tested against it).
+
+Members share no data and no gradients (their parameters are disjoint, so ∂(Σ_k J_k)/∂θ_k =
+∂J_k/∂θ_k and one Adam over the stacked tensors is K Adams); they share arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import NestedKey, TensorDict, TensorDictBase
+from torch import nn
+from torchrl.modules.distributions.continuous import SafeTanhTransform
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import ValueEstimators
+from torchrl.objectives.value.functional import td0_return_estimate
+
+from lrprl.nets.builders import GaussianHead
+from lrprl.sac.member_axis import MemberAxisNet, autocast, stack_parameters
+
+LOSSES = ("loss_actor", "loss_qvalue", "loss_alpha")
+METRICS = (*LOSSES, "alpha", "entropy")
+
+
+def batch_keys(obs_keys, action="action", reward="reward", terminated="terminated") -> list:
+    """The keys SAC reads of a transition: the observation keys, the same under ``"next"``, the
+    action, and ``reward`` and ``terminated`` under ``"next"``."""
+    obs = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+    return [*obs, *[("next", *k) for k in obs], action, ("next", reward), ("next", terminated)]
+
+
+class StackedSACLoss(LossModule):
+    """SAC for K agents: the policies' parameters ``[K, …]``, the twin critics' and their targets'
+    ``[K, 2, …]``, ``log α`` ``[K]``. Input: a TensorDict of batch ``[K, B]`` with the
+    observation keys (and under ``"next"``), ``action``, ``("next", "reward")``,
+    ``("next", "terminated")``, ``noise`` and ``("next", "noise")``. Output: :data:`METRICS`,
+    each ``[K]``.
+
+    ``policies[k]`` maps the observation tensors to ``(μ, σ)``; ``qvalues[k]`` is a pair of Q
+    nets mapping them and the action to ``Q``. Their current values seed the stack.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        action: NestedKey = "action"
+        reward: NestedKey = "reward"
+        terminated: NestedKey = "terminated"
+        noise: NestedKey = "noise"
+
+    default_value_estimator = ValueEstimators.TD0
+    out_keys = list(METRICS)
+
+    def __init__(self, policies, qvalues, obs_keys, *, alpha_init=1.0, target_entropy=None, precision="fp32"):
+        super().__init__()
+        self.obs_keys = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+        self.actor = MemberAxisNet(policies[0])
+        self.qvalue = MemberAxisNet(qvalues[0][0])
+        self.actor_network_params = stack_parameters(policies)
+        self.qvalue_network_params = stack_parameters(qvalues)
+        self.target_qvalue_network_params = stack_parameters(qvalues, trainable=False)
+        self._has_update_associated = {"qvalue_network": False}
+        k = len(policies)
+        self.log_alpha = nn.Parameter(torch.full((k,), math.log(alpha_init)))
+        self.target_entropy = float(target_entropy)
+        self.precision = precision
+        self.tanh = SafeTanhTransform()  # TanhNormal's own transform (actions in [−1, 1])
+        self.make_value_estimator()
+
+    @property
+    def size(self) -> int:
+        return self.log_alpha.shape[0]
+
+    @property
+    def batch_keys(self) -> list:
+        """What the loss reads of a transition (:func:`batch_keys`; a replay buffer keeps these)."""
+        t = self.tensor_keys
+        return batch_keys(self.obs_keys, t.action, t.reward, t.terminated)
+
+    @property
+    def in_keys(self) -> list:
+        """:attr:`batch_keys` and the member's draws ε (``noise``) and ε' (``("next", "noise")``)."""
+        return [*self.batch_keys, self.tensor_keys.noise, ("next", self.tensor_keys.noise)]
+
+    def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
+        """TD(0) (SAC's target), ``gamma`` 0.99 unless given; other estimators are not offered."""
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(f"{type(self).__name__} implements TD(0) only, not {value_type}")
+        self.value_type, self.gamma = ValueEstimators.TD0, hyperparams.get("gamma", 0.99)
+        return self
+
+    # -- the networks over the member axis ----------------------------------------------------
+    def policy(self, params, obs: list[torch.Tensor]):
+        """``(μ, σ)`` of every member, obs ``[K, B, …]``."""
+        net = self.actor
+        with autocast(obs[0].device, self.precision):
+            tensors = net.tensors(params)
+            if net.is_mlp:
+                return GaussianHead()(*net.mlp(tensors, obs[0]).float().chunk(2, -1))
+            loc, scale = net.vmap(tensors, *obs)
+        return loc.float(), scale.float()
+
+    def twin_q(self, params, obs: list[torch.Tensor], action: torch.Tensor) -> torch.Tensor:
+        """``Q_i(s, a)`` of both twins of every member: ``[K, 2, B]`` (the 2K nets as one group)."""
+        net, (k, b) = self.qvalue, action.shape[:2]
+
+        def twice(x):
+            return x[:, None].expand(k, 2, *x.shape[1:]).flatten(0, 1)
+
+        with autocast(action.device, self.precision):
+            tensors = net.tensors(params, groups=2)
+            if net.is_mlp:
+                q = net.mlp(tensors, twice(torch.cat([obs[0], action], -1)))
+            else:
+                q = net.vmap(tensors, *map(twice, obs), twice(action))
+        return q.float().view(k, 2, b)
+
+    def sample(self, loc, scale, eps):
+        """TanhNormal's ``rsample`` and ``log_prob`` for the given ε: ``u = μ + σ ε``,
+        ``a = tanh(u)``, ``log π = Σ log N(u; μ, σ) − Σ log|∂a/∂u|`` (TorchRL's transform and
+        torch's Normal, without building the distribution objects)."""
+        preimage = loc + eps * scale
+        action = self.tanh(preimage)
+        base = torch.distributions.Normal(loc, scale, validate_args=False).log_prob(preimage).sum(-1)
+        return action, base - self.tanh.log_abs_det_jacobian(preimage, action).sum(-1)
+
+    # -- the loss ------------------------------------------------------------------------------
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        t = tensordict
+        keys = self.tensor_keys
+        obs = [t.get(k) for k in self.obs_keys]
+        obs_next = [t.get(("next", *k)) for k in self.obs_keys]
+        alpha = self.log_alpha.detach().exp()[:, None]
+        with torch.no_grad():
+            a_next, logp_next = self.sample(
+                *self.policy(self.actor_network_params, obs_next), t.get(("next", keys.noise))
+            )
+            q_next = self.twin_q(self.target_qvalue_network_params, obs_next, a_next)
+            next_value = (q_next - (alpha * logp_next)[:, None]).min(1).values
+            reward = t.get(("next", keys.reward)).squeeze(-1)
+            terminated = t.get(("next", keys.terminated)).squeeze(-1)
+            y = td0_return_estimate(self.gamma, next_value, reward, terminated)
+        q = self.twin_q(self.qvalue_network_params, obs, t.get(keys.action))
+        loss_q = (q - y[:, None]).pow(2).sum(1).mean(-1)
+        action, logp = self.sample(*self.policy(self.actor_network_params, obs), t.get(keys.noise))
+        q_pi = self.twin_q(self.qvalue_network_params.detach(), obs, action).min(1).values
+        loss_actor = (alpha * logp - q_pi).mean(-1)
+        loss_alpha = (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
+        out = {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha}
+        out |= {"alpha": alpha.squeeze(-1), "entropy": -logp.detach().mean(-1)}
+        return TensorDict(out, batch_size=[self.size])
