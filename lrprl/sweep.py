@@ -32,8 +32,7 @@ class ValidateSweep(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.config import check_one_shape, check_train, member_configs
-        from lrprl.envs import env_kwargs
+        from lrprl.config import check_job
         from lrprl.run import plain_config
 
         try:
@@ -46,11 +45,7 @@ class ValidateSweep(Callback):
         for job in sorted(distinct):
             try:
                 job_config = plain_config(compose(config_name="train", overrides=list(job)))
-                check_train(job_config)
-                members = member_configs(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
-                for member in members:
-                    env_kwargs(member)  # every setting a job trains (ensemble.settings)
-                check_one_shape(members)
+                check_job(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
             except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:

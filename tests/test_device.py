@@ -16,6 +16,7 @@ from lrprl.sac.loop import Stack, _updates
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA (on the CPU it cannot fail)")
 @pytest.mark.parametrize("device", ["cuda"])
 @pytest.mark.parametrize("net", ["mlp", "gn"])

@@ -98,7 +98,10 @@ def test_the_stacked_loss_is_torchrls_sacloss(net):
     for i, name in enumerate(names):
         for key in ("exp_avg", "exp_avg_sq"):
             torch.testing.assert_close(
-                ours[i][key], ref_moments[name][key].reshape(ours[i][key].shape), rtol=1e-4, atol=1e-8,
+                ours[i][key],
+                ref_moments[name][key].reshape(ours[i][key].shape),
+                rtol=1e-4,
+                atol=1e-8,
                 msg=lambda m, name=name, key=key: f"{name} {key}: {m}",
             )
         assert ours[i]["step"].item() == ref_moments[name]["step"].item() == 3

@@ -12,8 +12,7 @@ from hydra import compose, initialize_config_dir
 
 from lrprl.analysis.report import report
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import check_one_shape, check_train, member_configs
-from lrprl.envs import env_kwargs
+from lrprl.config import check_job, member_configs
 from lrprl.run import config_hash, plain_config
 from lrprl.sweep import job_overrides
 
@@ -41,11 +40,7 @@ def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix):
     assert [len(member_configs(j)) for j in evaluation] == [40, 35, 5]  # 3 packs x 5 seeds
     runs = set()
     for job in (*explanation, *evaluation):
-        check_train(job)
-        members = member_configs(job)
-        check_one_shape(members)
-        for m in members:
-            env_kwargs(m)
+        for m in check_job(job):
             assert m["env"]["gravity_compensation"] is True
             runs.add((m["net"]["kind"], m["setting"], m["seed"]))
     assert len(runs) == 3 + 16 * 5

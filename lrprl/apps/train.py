@@ -8,10 +8,13 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 
-from lrprl.apps import one_line_errors
-from lrprl.config import register
+from lrprl.apps import one_line_errors, register
+from lrprl.config import check_job
+from lrprl.run import plain_config
 
-CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")  # lrprl/conf: package data (the top-level conf/ links to it)
+CONF_DIR = str(
+    Path(__file__).resolve().parents[1] / "conf"
+)  # lrprl/conf: package data (the top-level conf/ links to it)
 register()
 
 
@@ -29,15 +32,17 @@ def threads_per_job(hydra_cfg) -> int:
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
 def main(cfg) -> float:
+    hydra_cfg = HydraConfig.get()
+    multirun = hydra_cfg.mode.name == "MULTIRUN"
+    with one_line_errors("lrprl-train", (ValueError,), reraise=multirun):
+        check_job(plain_config(cfg))  # keys, ranges, names: a bad override ends here, torch not loaded
     import torch
 
-    from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
+    from lrprl.checkpoint import CheckpointError
     from lrprl.explain import during_training
     from lrprl.run import RunDirConflict, RunLocked
     from lrprl.sac import train_job
 
-    hydra_cfg = HydraConfig.get()
-    multirun = hydra_cfg.mode.name == "MULTIRUN"
     if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
         torch.set_num_threads(threads_per_job(hydra_cfg))
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
