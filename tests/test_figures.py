@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from lrprl.analysis.collect import collect
-from lrprl.analysis.figures import heatmap_figure
+from lrprl.analysis.figures import evaluation_figure, heatmap_figure
 from lrprl.analysis.report import summarise
-from lrprl.analysis.figures import evaluation_figure
 
 pytestmark = pytest.mark.fast
 RECIPE = Path(__file__).resolve().parents[1] / "docs/results/fetch_reach_recipe"

@@ -5,11 +5,11 @@ import pytest
 import torch
 from helpers import config
 
+from lrprl.nets.builders import obs_keys
 from lrprl.resources import GIB, job_mem_gb, row_bytes
 from lrprl.run import config_hash, plain_config
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
-from lrprl.nets.builders import obs_keys
 
 
 @pytest.mark.parametrize("env,net", [("fetch_reach", "mlp"), ("walker2d", "gn")])

@@ -16,9 +16,6 @@ from omegaconf import OmegaConf  # noqa: E402
 
 from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
-from lrprl.apps.schemas import VideoConfig  # noqa: E402
-from lrprl.config import check_keys  # noqa: E402
-from lrprl.run import plain_config  # noqa: E402
 
 register()
 
