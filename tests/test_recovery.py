@@ -2,9 +2,11 @@
 disk full, bad input as one clear line."""
 
 import json
+import os
 import shutil
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -17,6 +19,7 @@ from lrprl.sac import train
 KILLS = [
     # (robot, frame of the last checkpoint before the kill, prune done?, ensemble size)
     ("fetch_reach", 200, True, 1),  # in the random phase (init_random_frames 500)
+    ("fetch_reach", 1200, False, 1),  # after the final checkpoint, before its prune and actor.pt
     ("walker2d", 600, True, 1),  # mid-episode on Walker2d, after updates began
     ("walker2d", 1000, False, 1),  # between writing the checkpoint and pruning the older ones
     ("walker2d", 600, True, 2),  # mid-episode, both members of an ensemble
@@ -26,7 +29,7 @@ KILLS = [
 def killed_copy(full, dest, at: int, pruned: bool):
     """The run directory as a SIGKILL right after checkpoint ``at`` leaves it: no result.json,
     checkpoints up to ``at`` (the newest two, or three before the prune), the log as it was."""
-    shutil.copytree(full, dest, ignore=shutil.ignore_patterns("result.json", ".lock"))
+    shutil.copytree(full, dest, ignore=shutil.ignore_patterns("result.json", ".lock", "actor.pt"))
     kept = sorted(p for p in (dest / "checkpoints").glob("0*") if int(p.name) <= at)
     for p in (dest / "checkpoints").glob("0*"):
         if p not in kept[-(2 if pruned else 3) :]:
@@ -63,6 +66,9 @@ def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(
         assert (resumed[s]["updates"], resumed[s]["episodes"]) == (full[s]["updates"], full[s]["episodes"])
         log = read_log(tmp_path / f"killed/seed{s}/run.mcap")
         assert log.complete and [m["frame"] for m in log.topic("/resume")] == [at]
+        killed, uninterrupted = tmp_path / f"killed/seed{s}", tmp_path / f"full/seed{s}"
+        assert (killed / "actor.pt").read_bytes() == (uninterrupted / "actor.pt").read_bytes()
+        assert len(list((killed / "checkpoints").glob("0*"))) == checkpoint.KEEP
 
 
 def test_two_launches_at_once_one_trains_one_refuses(tmp_path):
@@ -107,43 +113,67 @@ def test_a_killed_run_refuses_another_config_and_a_failed_start_does_not(tmp_pat
     assert fixed["status"] == "done"
 
 
-FULL_DISK = {
-    "OSError": OSError(28, "No space left on device"),
-    # what torch.save's zip writer raises on a full disk
-    "RuntimeError": RuntimeError("[enforce fail at inline_container.cc:664] . unexpected pos 64 vs 0"),
-}
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 320 KiB filesystem (tmpfs, mounted as root): room for two small checkpoints, not a
+    third beside them; ``remount(size)`` grows it."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=320k", "tmpfs", str(disk)]).returncode:
+        pytest.skip("mounting a tmpfs needs root")
+
+    def remount(size: str):
+        subprocess.run(["mount", "-o", f"remount,size={size}", str(disk)], check=True)
+
+    yield disk, remount
+    subprocess.run(["umount", "-l", str(disk)])
 
 
 @pytest.mark.parametrize("size", [1, 2])
-@pytest.mark.parametrize("error", FULL_DISK)
-def test_a_full_disk_cleans_up_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch, error, size):
-    save, calls = torch.save, [0]
-
-    def full_disk(obj, f, *args, **kwargs):
-        if str(f).endswith("state.pt"):
-            calls[0] += 1
-            if calls[0] == size + 1:  # the second checkpoint of the first member
-                raise FULL_DISK[error]
-        return save(obj, f, *args, **kwargs)
-
-    cfg = config("env=fetch_reach", "net=mlp", "budget.checkpoint_every=100")
-    dirs = {s: tmp_path / f"seed{s}" for s in range(size)}
-    monkeypatch.setattr(torch, "save", full_disk)
-    with pytest.raises(
-        checkpoint.CheckpointError, match="at frame 200 .*last good checkpoint is .*000000000100"
-    ):
+def test_a_full_disk_says_so_cleans_up_and_keeps_the_last_good_checkpoint(small_disk, size):
+    disk, remount = small_disk
+    cfg = config(
+        "env=fetch_reach",
+        "net=mlp",
+        "sac.buffer_size=1000",
+        "budget.checkpoint_every=100",
+        "budget.total_frames=1000",
+    )
+    dirs = {s: disk / f"seed{s}" for s in range(size)}
+    with pytest.raises(checkpoint.CheckpointError, match="the disk is full: .* MiB free") as failed:
         train(cfg, dirs)
+    assert "last good checkpoint is " in str(failed.value) and "is none" not in str(failed.value)
     for d in dirs.values():
         ckpts = d / "checkpoints"
-        assert not list(ckpts.glob(".tmp-*")) and checkpoint.latest(ckpts).name == f"{100:012d}"
-        checkpoint.load_state(checkpoint.latest(ckpts))
-        result = run.read_result(d)
-        assert result["status"] == "failed" and "could not write the checkpoint" in result["error"]
-    monkeypatch.undo()
-    assert all(r["status"] == "done" for r in train(cfg, dirs).values())  # resumable
+        assert not list(ckpts.glob(".tmp-*"))
+        checkpoint.load_state(checkpoint.latest(ckpts))  # the last good one is intact
+        # (result.json says failed where the disk still had room for it; a full one keeps the old)
+    remount("16m")
+    assert all(r["status"] == "done" for r in train(cfg, dirs).values())  # resumable once there is room
 
 
 BIN = __import__("os").path.dirname(__import__("sys").executable)
+
+
+AGENT = Path(__file__).resolve().parents[1] / "docs/results/fetch_reach_recipe/gn/seed0"
+BAD_ROBOTS = {  # user robot modules that fail: as they import, and as their env is built
+    "badsyntax.py": "def broken(:\n",
+    "lostmodel.py": (
+        "import gymnasium as gym\nfrom gymnasium.envs.mujoco.mujoco_env import MujocoEnv\n\n"
+        "class Lost(MujocoEnv):\n    def __init__(self, **kw):\n"
+        "        super().__init__('/nowhere/lost.xml', 5, observation_space=None, **kw)\n\n"
+        "gym.register('Lost-v0', entry_point=Lost)\n"
+    ),
+}
+
+
+def agent(folder, status="done", policy: bytes | None = None):
+    """A done run as a committed study ships it (result.json + actor.pt), ``status`` and the
+    policy file's bytes replaced where given."""
+    folder.mkdir(parents=True)
+    result = json.loads((AGENT / "result.json").read_text()) | {"status": status}
+    (folder / "result.json").write_text(json.dumps(result))
+    (folder / "actor.pt").write_bytes((AGENT / "actor.pt").read_bytes() if policy is None else policy)
 
 
 @pytest.mark.parametrize(
@@ -153,11 +183,48 @@ BIN = __import__("os").path.dirname(__import__("sys").executable)
         ("lrprl-train", ["device=tpu"], "unknown device 'tpu'"),
         ("lrprl-train", ["device=cuda:7"], "not available here"),
         ("lrprl-train", ["sac.batch_size=0"], "sac.batch_size must be >= 1"),
+        (
+            "lrprl-train",
+            ["+sac.alpha_inti=0.05"],
+            "unknown key sac.alpha_inti: nothing reads it; did you mean sac.alpha_init?",
+        ),
+        ("lrprl-train", ["+lr=0.01"], "unknown key lr: nothing reads it"),
+        (
+            "lrprl-train",
+            ["hydra.run.dir={tmp}/afile/run"],
+            "hydra.run.dir={tmp}/afile/run: {tmp}/afile is a file",
+        ),
+        (
+            "lrprl-train",
+            ["-m", "hydra.sweep.dir={tmp}/afile/sweep", "seed=0,1"],
+            "afile is a file, not a directory; no job was started",
+        ),
+        ("lrprl-train", ["-m", "hydra/launcher=slurm", "seed=0,1"], "hydra/launcher=slurm: no"),
+        ("lrprl-train", ["env=gym", "env.name=badsyntax:Bad-v0"], "cannot import 'badsyntax' (SyntaxError"),
+        (
+            "lrprl-train",
+            ["env=gym", "env.name=lostmodel:Lost-v0"],
+            "cannot be built: OSError: File /nowhere/lost.xml does not exist",
+        ),
         ("lrprl-explain", [], "usage: lrprl-explain runs=[DIR,...]"),
+        (
+            "lrprl-explain",
+            ["+episods=3", "runs=[{tmp}/empty]"],
+            "unknown key episods: nothing reads it; did you mean episodes?",
+        ),
         ("lrprl-explain", ["runs=[{tmp}/nowhere]"], "no such run or sweep directory"),
+        ("lrprl-explain", ["runs=[{tmp}/emptypolicy]", "out={tmp}/ex"], "actor.pt is unreadable (empty)"),
+        (
+            "lrprl-explain",
+            ["runs=[{tmp}/cutpolicy]", "out={tmp}/ex"],
+            "actor.pt is unreadable (1000 bytes: truncated",
+        ),
+        ("lrprl-video", ["run={tmp}/emptypolicy", "out={tmp}/video"], "actor.pt is unreadable (empty)"),
+        ("lrprl-video", ["run={tmp}/stopped", "out={tmp}/video"], "the run is terminated, not done"),
         ("lrprl-report", [], "usage: lrprl-report sweeps=[DIR,...]"),
         ("lrprl-report", ["sweeps=[{tmp}/nowhere]"], "no such sweep directory"),
         ("lrprl-report", ["sweeps=[{tmp}/empty]"], "no runs under"),
+        ("lrprl-report", ["sweeps=[{tmp}/broken]", "out={tmp}/report"], "no run is done (1 unreadable"),
         (
             "lrprl-explain",
             ["runs=[{tmp}/empty]", "out={tmp}/afile/explained"],
@@ -180,19 +247,26 @@ def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message)
     (tmp_path / "empty").mkdir()
     with McapWriter(tmp_path / "afile", {}) as log:  # a real log: a file, where a directory is wanted
         log.log("/eval", {"frame": 1})
+    for name, source in BAD_ROBOTS.items():
+        (tmp_path / name).write_text(source)
+    agent(tmp_path / "emptypolicy", policy=b"")
+    agent(tmp_path / "cutpolicy", policy=(AGENT / "actor.pt").read_bytes()[:1000])
+    agent(tmp_path / "stopped", status="terminated")
+    (tmp_path / "broken/fetch_reach/mlp/standard/seed0").mkdir(parents=True)
+    (tmp_path / "broken/fetch_reach/mlp/standard/seed0/result.json").write_text('{"status": "do')
     before = sorted(tmp_path.rglob("*"))
     cmd = [f"{BIN}/{app}", *[a.format(tmp=tmp_path) for a in args]]
-    if app == "lrprl-train":
+    if app == "lrprl-train" and not any(a.startswith("hydra.") for a in args):
         cmd += ["budget=smoke", "progress=false", f"hydra.run.dir={tmp_path}/run"]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    env = os.environ | {"PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    env |= {"SLURM_CONF": str(tmp_path / "nowhere" / "slurm.conf")}  # no cluster, even beside the tests' own
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
     assert out.returncode == (2 if app == "lrprl-inspect" else 1), out.stdout + out.stderr
     lines = out.stderr.strip().splitlines()
-    assert lines[-1] == f"{app}: " + lines[-1].split(": ", 1)[1] and message in lines[-1], out.stderr
+    assert lines[-1].split(": ", 1)[0] in (app, "lrprl"), out.stderr
+    assert message.format(tmp=tmp_path) in lines[-1], out.stderr
     assert "Traceback" not in out.stderr
-    # only Hydra's own record of a training job (its folder, .hydra/, train.log): no run files
-    hydra_own = {tmp_path / "run", tmp_path / "run" / "train.log"}
-    created = {p for p in tmp_path.rglob("*") if p not in before and ".hydra" not in p.parts}
-    assert created <= (hydra_own if app == "lrprl-train" else set()), created
+    assert sorted(tmp_path.rglob("*")) == before  # nothing written, not even Hydra's own record
 
 
 def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
@@ -215,8 +289,10 @@ def test_a_refused_relaunch_leaves_the_report_counting_the_run_it_refused_to_tou
 
     run_dir = tmp_path / "sweep" / "fetch_reach/mlp/standard/seed0"
     out, _ = train_cli(run_dir, "env=fetch_reach", "net=mlp").communicate(timeout=300)
+    files = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
     refused = train_cli(run_dir, "env=fetch_reach", "net=mlp", "sac.lr=0.01")
     out, _ = refused.communicate(timeout=300)
     assert refused.returncode == 1 and "different config" in out.strip().splitlines()[-1], out
+    assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == files  # .hydra/ too
     (row,) = collect([tmp_path / "sweep"])
     assert row["status"] == "done" and row["error"] is None, row

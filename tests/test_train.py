@@ -192,3 +192,14 @@ def test_a_checkpoint_of_lrprl_0_1_is_a_clear_error_not_a_wrong_resume(tmp_path)
     (tmp_path / "result.json").write_text(json.dumps({"status": "done", "config": plain_config(cfg)}))
     actor, _, _ = load_policy(tmp_path)  # a 0.1 run can still be explained (and rendered)
     assert all(torch.equal(v, state["actor"][k]) for k, v in actor.state_dict().items())
+
+
+def test_a_run_without_evaluations_writes_strict_json(tmp_path):
+    result = train_run(config("net=mlp", "budget.eval_every=0"), tmp_path)
+    assert result["final_performance"] is None and result["eval_curve"] == []
+
+    def no_constant(name):
+        raise AssertionError(f"result.json holds a bare {name}: not JSON")
+
+    written = json.loads((tmp_path / "result.json").read_text(), parse_constant=no_constant)
+    assert written["final_performance"] is None and written["status"] == "done"

@@ -9,8 +9,6 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 
 from lrprl.apps import one_line_errors, register
-from lrprl.config import check_job
-from lrprl.run import plain_config
 
 CONF_DIR = str(
     Path(__file__).resolve().parents[1] / "conf"
@@ -34,9 +32,7 @@ def threads_per_job(hydra_cfg) -> int:
 def main(cfg) -> float:
     hydra_cfg = HydraConfig.get()
     multirun = hydra_cfg.mode.name == "MULTIRUN"
-    with one_line_errors("lrprl-train", (ValueError,), reraise=multirun):
-        check_job(plain_config(cfg))  # keys, ranges, names: a bad override ends here, torch not loaded
-    import torch
+    import torch  # (the config was checked before Hydra wrote anything: lrprl.sweep.ValidateLaunch)
 
     from lrprl.checkpoint import CheckpointError
     from lrprl.explain import during_training
@@ -48,12 +44,13 @@ def main(cfg) -> float:
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
     with one_line_errors("lrprl-train", errors, reraise=multirun):
         results = train_job(cfg, hydra_cfg.runtime.output_dir, on_eval_of=during_training)
+    finals = []
     for run_dir, result in results.items():
-        print(
-            f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
-            f" -> {run_dir}"
-        )
-    return sum(r["final_performance"] for r in results.values()) / len(results)
+        final = result["final_performance"]
+        shown = "- (no evaluation)" if final is None else f"{final:.3f}"
+        print(f"{result['status']}: {result['frames']} frames, final performance {shown} -> {run_dir}")
+        finals += [] if final is None else [final]
+    return sum(finals) / len(finals) if finals else float("nan")  # Hydra's job return (for a sweeper)
 
 
 if __name__ == "__main__":

@@ -162,7 +162,7 @@ def _train_together(members: list[Member], keys, device, preemption=None) -> Non
     active = [m for m in members if m.progress.frames < budget["total_frames"]]
     for m in members:
         if m not in active:
-            m.finish("done")
+            m.finish_restored()
     if not active:
         return
     collection = None
