@@ -74,13 +74,19 @@ test-fast: $(STAMP)
 # The whole pipeline at a reduced scale (FetchReachJoint, gravity compensated): GN agents,
 # their LRP explanation, the occlusion + blocking sweep with MLP agents, the report.
 # A failed sweep job does not stop the report ("-"): the report lists it.
+# First, in seconds, the committed GN agents that reach the goal (docs/results/fetch_reach_recipe/gn):
+# their explanation and one of them on video; then the demo-scale pipeline, whose agents train
+# 2 000 frames and cannot learn the task in that.
 run: $(STAMP)
+	$(EXPLAIN) runs=[$(AGENTS)] episodes=20 log_to_runs=false training=false out=multirun/trained_agents/explain
+	$(VIDEO) run=$(AGENTS)/seed0 out=multirun/trained_agents/video
 	$(TRAIN) -m +experiment=demo_explanation $(LAUNCH)
 	$(EXPLAIN) runs=[multirun/demo_explanation] episodes=5
 	$(VIDEO) run=multirun/demo_explanation/fetch_reach/gn/standard/seed0 out=multirun/demo_explanation/video
 	-$(TRAIN) -m +experiment=demo_evaluation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
-	@echo "Report: multirun/demo_report/report.md (figures beside it); relevance on the robot: multirun/demo_explanation/video/"
+	@echo "Trained agents (committed GN-SAC, 45k frames, success 0.86): multirun/trained_agents/explain/heatmap.png, importance.png; on the robot: multirun/trained_agents/video/"
+	@echo "Demo scale (2 000 frames: the pipeline end to end, agents not trained to reach): multirun/demo_report/report.md (figures beside it); multirun/demo_explanation/explain/, video/"
 
 # The converged FetchReachJoint study (docs/results/fetch_reach_recipe/): agents that reach the
 # goal (SAC with initial temperature 0.05, discount 0.95), in three phases that each commit their

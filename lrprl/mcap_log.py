@@ -175,7 +175,9 @@ class MCAPLogger(Logger):
     """A TorchRL ``Logger`` writing to :class:`McapWriter`.
 
     ``log_metrics({"train/loss_actor": .., "train/alpha": ..}, step)`` writes one message per topic
-    (``/train``) with ``frame = step``; ``log_scalar`` writes a one-field message.
+    (``/train``) with ``frame = step``; ``log_scalar`` writes a one-field message; ``log_hparams``
+    writes the config as one ``/hparams`` message. Videos and histograms are not MCAP messages
+    here: ``log_video`` and ``log_histogram`` raise (``lrprl-video`` writes a run's video).
     """
 
     def __init__(self, writer: McapWriter, exp_name: str = "run"):
@@ -197,6 +199,23 @@ class MCAPLogger(Logger):
         for topic, values in by_topic.items():
             self._writer.log("/" + topic, {"frame": step, **values})
         return metrics
+
+    def log_hparams(self, cfg) -> None:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            cfg = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+        self._writer.log("/hparams", {"hparams": json.loads(json.dumps(dict(cfg), default=str))})
+
+    def log_video(self, name: str, video, step: int | None = None, **kwargs) -> None:
+        raise NotImplementedError(
+            f"MCAPLogger does not store videos ({name}): lrprl-video renders a run's episode to MP4/GIF"
+        )
+
+    def log_histogram(self, name: str, data, **kwargs) -> None:
+        raise NotImplementedError(
+            f"MCAPLogger does not store histograms ({name}): log summary scalars instead"
+        )
 
     def __repr__(self) -> str:
         return f"MCAPLogger({self._writer.path})"

@@ -35,7 +35,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E4
 from lrprl.envs import entity_graph, env_kwargs, make_env, robot_spec, snapshot  # noqa: E402
 from lrprl.explain import EXPLAIN_SEED_OFFSET, load_policy  # noqa: E402
 from lrprl.lrp import LRP, make_rule  # noqa: E402
-from lrprl.run import read_result  # noqa: E402
 
 COLORMAP = "plasma"
 GREY = (0.55, 0.55, 0.55, 1.0)
@@ -185,9 +184,6 @@ def render_episode(
     """The episode's video, timeline and log in ``out`` (module docstring): what was written."""
     from lrprl.render_outputs import write_log, write_timeline, write_videos
 
-    status = (read_result(run_dir) or {}).get("status", "unreadable")
-    if status != "done":  # as lrprl-explain: a policy is explained (and shown) once its run is done
-        raise ValueError(f"{run_dir}: the run is {status}, not done; relaunch it to finish it first")
     actor, config, frames = load_policy(Path(run_dir))
     env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
     graph = env.entity_graph

@@ -93,7 +93,7 @@ def test_a_run_shipped_as_result_and_actor_alone_explains_as_the_trained_run(swe
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / "relevance.json").read_text())["per_run"][0]["steps"] == 50
     (shipped / "actor.pt").write_bytes(b"not a policy")
-    with pytest.raises(checkpoint.CheckpointError, match="is not a policy of this run"):
+    with pytest.raises(checkpoint.CheckpointError, match="actor.pt is unreadable"):
         load_policy(shipped)
 
 

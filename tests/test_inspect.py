@@ -67,3 +67,22 @@ def test_a_truncated_log_is_reported_and_recovered(run_log, tmp_path):
     (tmp_path / "half.mcap").write_bytes(data[: len(data) // 2])
     half = read_log(tmp_path / "half.mcap")
     assert not half.complete and half.error
+
+
+@pytest.mark.fast
+def test_the_torchrl_logger_writes_hparams_and_refuses_what_it_cannot_store(tmp_path):
+    import torch
+
+    from lrprl.mcap_log import MCAPLogger
+
+    with McapWriter(tmp_path / "log.mcap", {}) as writer:
+        logger = MCAPLogger(writer)
+        logger.log_hparams({"sac": {"alpha_init": 0.05}, "seed": 3})
+        logger.log_metrics({"train/loss": torch.tensor(1.5)}, step=7)
+        with pytest.raises(NotImplementedError, match="lrprl-video"):
+            logger.log_video("eval/video", torch.zeros(1, 2, 3, 4, 4))
+        with pytest.raises(NotImplementedError, match="histograms"):
+            logger.log_histogram("weights", [1.0, 2.0])
+    log = read_log(tmp_path / "log.mcap")
+    assert log.topic("/hparams") == [{"hparams": {"sac": {"alpha_init": 0.05}, "seed": 3}}]
+    assert log.topic("/train") == [{"frame": 7, "loss": 1.5}]

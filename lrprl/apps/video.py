@@ -15,23 +15,33 @@ import hydra  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
+from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
+from lrprl.config import check_keys  # noqa: E402
+from lrprl.run import plain_config, read_result  # noqa: E402
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="video")
 def main(cfg) -> None:
+    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError)):  # before torch loads
+        check_keys(plain_config(cfg), VideoConfig)
+        if not cfg.run:
+            raise ValueError("usage: lrprl-video run=DIR [action=all|<action>] [out=DIR]")
+        result = read_result(cfg.run)
+        if result is None:
+            raise FileNotFoundError(f"run={cfg.run}: no trained run there (no readable result.json)")
+        if result.get("status") != "done":  # as lrprl-explain: a run is shown once it is done
+            raise ValueError(
+                f"run={cfg.run}: the run is {result.get('status')}, not done; relaunch it to finish it"
+            )
+        out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
     from lrprl.checkpoint import CheckpointError
     from lrprl.lrp import make_rule
     from lrprl.render import NoRenderer, render_episode
 
     with one_line_errors("lrprl-video", (ValueError, FileNotFoundError, CheckpointError, NoRenderer)):
-        if not cfg.run:
-            raise ValueError("usage: lrprl-video run=DIR [action=all|<action>] [out=DIR]")
-        if not (Path(cfg.run) / "result.json").is_file():
-            raise FileNotFoundError(f"run={cfg.run}: no trained run there (no result.json)")
-        out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
         rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
         rule = make_rule(rule.pop("name"), **rule)
         start = time.perf_counter()

@@ -126,59 +126,65 @@ def resolve(robot: Robot, env: gym.Env) -> EntityGraph:
     names = {b: entity_name(robot, model, b) for b in links}
     if len(set(names.values())) < len(names):
         raise ValueError(f"{robot.name}: two links share an entity name ({sorted(names.values())})")
-
-    def link_of(body: int) -> int | None:  # the link a body moves with: itself or an ancestor
-        while body > 0 and body not in names:
-            body = int(model.body_parentid[body])
-        return body if body > 0 else None
-
     extras: dict[int, list[int]] = {b: [] for b in links}
     for body, ix in layout.bodies.items():
-        if (link := link_of(body)) is not None:
+        if (link := _link_of(model, names, body)) is not None:
             extras[link].extend(ix)
-    nodes: list[str] = []
-    senders, receivers, rows = [], [], []
     obs_indices: dict[str, tuple[int, ...]] = {}
     owner: dict[int, str] = {}  # joint id → entity
+    rows = []  # each link's edge features: its joints' observed [q, q̇], then its bodies' extras
     for b in links:
         joints = _joints(model, b)
         q = [layout.qpos(int(model.jnt_qposadr[j]) + d) for j in joints for d in range(_nq(model, j))]
         qd = [layout.qvel(int(model.jnt_dofadr[j]) + d) for j in joints for d in range(_nv(model, j))]
-        features = [i for i in q + qd if i is not None] + extras[b]
-        obs_indices[names[b]] = tuple(sorted(features))
+        rows.append([i for i in q + qd if i is not None] + extras[b])
+        obs_indices[names[b]] = tuple(sorted(rows[-1]))
         owner.update({j: names[b] for j in joints})
-        parent = int(model.body_parentid[b])
-        receiver = link_of(parent) or parent
-        for node in (receiver, b):
-            if node_name(model, node, names) not in nodes:
-                nodes.append(node_name(model, node, names))
-        senders.append(nodes.index(node_name(model, b, names)))
-        receivers.append(nodes.index(node_name(model, receiver, names)))
-        rows.append(features)
-    global_index: list[int] = []
+    nodes, senders, receivers = _body_edges(model, links, names)
     for name, ix in layout.globals.items():
         obs_indices[name] = tuple(ix)
-        global_index.extend(ix)
     width = max(len(r) for r in rows)
-    edge_index = np.array([r + [-1] * (width - len(r)) for r in rows], dtype=np.int64)
     graph = EntityGraph(
         robot=robot.name,
         entities=tuple(obs_indices),
         obs_indices=obs_indices,
         action_names=tuple(_action_names(robot, model, owner)),
-        nodes=tuple(nodes),
-        senders=tuple(senders),
-        receivers=tuple(receivers),
+        nodes=nodes,
+        senders=senders,
+        receivers=receivers,
         edge_entities=tuple(names[b] for b in links),
         edge_bodies=tuple(links),
-        edge_index=edge_index,
-        global_index=tuple(global_index),
+        edge_index=np.array([r + [-1] * (width - len(r)) for r in rows], dtype=np.int64),
+        global_index=tuple(i for ix in layout.globals.values() for i in ix),
         obs_dim=int(env.observation_space.shape[0]),
     )
     covered = sorted(i for ix in obs_indices.values() for i in ix)
     if covered != list(range(graph.obs_dim)):
         raise ValueError(f"{robot.name}: entities do not partition the observation ({covered})")
     return graph
+
+
+def _link_of(model, names: dict[int, str], body: int) -> int | None:
+    """The link a body moves with: itself or its nearest ancestor that a joint moves."""
+    while body > 0 and body not in names:
+        body = int(model.body_parentid[body])
+    return body if body > 0 else None
+
+
+def _body_edges(model, links: list[int], names: dict[int, str]):
+    """``(nodes, senders, receivers)``: an edge per link, from it to its nearest ancestor link
+    (else its parent body), nodes named and numbered in the order the edges first meet them."""
+    nodes: list[str] = []
+    senders, receivers = [], []
+    for b in links:
+        parent = int(model.body_parentid[b])
+        receiver = _link_of(model, names, parent) or parent
+        for node in (receiver, b):
+            if node_name(model, node, names) not in nodes:
+                nodes.append(node_name(model, node, names))
+        senders.append(nodes.index(node_name(model, b, names)))
+        receivers.append(nodes.index(node_name(model, receiver, names)))
+    return tuple(nodes), tuple(senders), tuple(receivers)
 
 
 def entity_name(robot: Robot, model, body: int) -> str:

@@ -11,6 +11,7 @@ intact, and a corrupt newest checkpoint falls back to the one before it (:func:`
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -42,20 +43,33 @@ def save(ckpt_dir: Path, frames: int, state: dict, replay_buffer, config_hash: s
     except (OSError, RuntimeError) as e:  # torch.save reports a full disk as a RuntimeError
         shutil.rmtree(tmp, ignore_errors=True)
         previous = latest(ckpt_dir)
-        why = getattr(e, "strerror", None) or str(e).splitlines()[0]
         raise CheckpointError(
-            f"could not write the checkpoint at frame {frames} ({why}); temporary files removed, "
-            f"the last good checkpoint is {previous or 'none'}"
+            f"could not write the checkpoint at frame {frames} ({_why(e, ckpt_dir)}); temporary files "
+            f"removed, the last good checkpoint is {previous or 'none'}"
         ) from e
     final = ckpt_dir / f"{frames:012d}"
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
     _write_json_atomic(ckpt_dir / LATEST, {"frames": frames, "path": final.name, "config_hash": config_hash})
+    prune(ckpt_dir)
+    return final
+
+
+def _why(error: Exception, folder: Path) -> str:
+    """A failed write in the user's words: a full disk said so, with the space left (torch's zip
+    writer reports it as an internal ``RuntimeError``)."""
+    free = shutil.disk_usage(folder).free
+    if getattr(error, "errno", None) == errno.ENOSPC or (isinstance(error, RuntimeError) and free < 2**30):
+        return f"the disk is full: {free / 2**20:.1f} MiB free in {folder}"
+    return getattr(error, "strerror", None) or str(error).splitlines()[0]
+
+
+def prune(ckpt_dir: Path) -> None:
+    """Keep the newest ``KEEP`` complete checkpoints; remove older ones and temporary folders."""
     for old in _complete(ckpt_dir)[:-KEEP]:
         shutil.rmtree(old, ignore_errors=True)
     for tmp_left in ckpt_dir.glob(".tmp-*"):
         shutil.rmtree(tmp_left, ignore_errors=True)
-    return final
 
 
 def _complete(ckpt_dir: Path) -> list[Path]:

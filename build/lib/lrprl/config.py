@@ -8,10 +8,11 @@ The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablati
 from __future__ import annotations
 
 import copy
+import dataclasses
+import difflib
+import typing
 from dataclasses import dataclass, field
 from enum import Enum
-
-from hydra.core.config_store import ConfigStore
 
 from lrprl.setting import of_config
 
@@ -210,6 +211,55 @@ def resolve_device(name: str):
     return device
 
 
+def check_job(config: dict) -> list[dict]:
+    """Every check a training job's config gets before anything is built, torch not loaded: its
+    keys (:func:`check_keys`), ranges (:func:`check_train`), every run's env names and one
+    network shape (:func:`check_runs`). Returns the configs of the runs the job trains."""
+    check_keys(config, TrainConfig)
+    check_train(config)
+    runs = member_configs(config)
+    check_runs(runs)
+    return runs
+
+
+def check_runs(configs: list[dict]) -> None:
+    """Each run's robot, entity, joint and block-mode names, and one network shape for all."""
+    from lrprl.envs.names import env_kwargs
+
+    for c in configs:
+        env_kwargs(c)
+    check_one_shape(configs)
+
+
+def schema_keys(schema, prefix: str = "") -> dict[str, type]:
+    """Every dotted key of a structured config (``sac.alpha_init``, …) and its type."""
+    keys = {}
+    for f in dataclasses.fields(schema):
+        kind = typing.get_type_hints(schema)[f.name]
+        keys[prefix + f.name] = kind
+        if dataclasses.is_dataclass(kind):
+            keys |= schema_keys(kind, f"{prefix}{f.name}.")
+    return keys
+
+
+def check_keys(config: dict, schema) -> None:
+    """A ``ValueError`` for a key the schema does not have — one that ``+key=value`` added and
+    nothing reads — naming the nearest real key."""
+    known = schema_keys(schema)
+
+    def walk(node: dict, prefix: str):
+        for key, value in node.items():
+            name = prefix + str(key)
+            if name not in known:
+                near = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+                hint = f"; did you mean {near[0]}?" if near else ""
+                raise ValueError(f"unknown key {name}: nothing reads it{hint}")
+            if isinstance(value, dict) and dataclasses.is_dataclass(known[name]):
+                walk(value, name + ".")
+
+    walk(config, "")
+
+
 def check_train(config: dict) -> None:
     """Ranges the schema's types cannot express; a ``ValueError`` naming the first bad value."""
     b, sac, net, env = config["budget"], config["sac"], config["net"], config["env"]
@@ -247,16 +297,3 @@ def check_train(config: dict) -> None:
     for ok, message in rules:
         if not ok:
             raise ValueError(message)
-
-
-def register() -> None:
-    """Register the schemas (``train_schema``, ``explain_schema``, ``report_schema``) and the
-    ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
-    from lrprl.apps.schemas import ExplainConfig, ReportConfig, VideoConfig
-    from lrprl.resolvers import register_resolvers
-
-    ConfigStore.instance().store(name="train_schema", node=TrainConfig)
-    ConfigStore.instance().store(name="explain_schema", node=ExplainConfig)
-    ConfigStore.instance().store(name="report_schema", node=ReportConfig)
-    ConfigStore.instance().store(name="video_schema", node=VideoConfig)
-    register_resolvers()

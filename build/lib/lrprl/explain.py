@@ -52,10 +52,13 @@ def load_policy(run_dir: Path, device="cpu"):
     )
     env.close()
     if ckpt is None:
+        path = Path(run_dir) / POLICY
         try:
-            actor.load_state_dict(torch.load(Path(run_dir) / POLICY, weights_only=True))
-        except (OSError, RuntimeError, pickle.UnpicklingError) as e:
-            raise checkpoint.CheckpointError(f"{run_dir / POLICY} is not a policy of this run: {e}") from e
+            actor.load_state_dict(torch.load(path, weights_only=True))
+        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as e:
+            size = path.stat().st_size
+            what = "empty" if size == 0 else f"{size} bytes: truncated, or not a policy of this run"
+            raise checkpoint.CheckpointError(f"{path} is unreadable ({what}): {e}") from None
         return actor.to(device), config, int(result["frames"])
     saved = checkpoint.load_state(ckpt)
     if "actor" in saved:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import json
+import math
 import os
 import re
 import socket
@@ -144,11 +145,23 @@ def read_result(run_dir) -> dict | None:
         return None
 
 
+def strict_json(value):
+    """``value`` with every non-finite float (a diverged policy's NaN return) as ``None``: JSON
+    has no NaN, and a file that holds a bare ``NaN`` is not JSON to other readers."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [strict_json(v) for v in value]
+    return value
+
+
 def write_result(run_dir, result: dict) -> None:
-    """Replace ``result.json`` atomically."""
+    """Replace ``result.json`` atomically (strict JSON: :func:`strict_json`)."""
     run_dir = Path(run_dir)
     tmp = run_dir / (RESULT + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
+    tmp.write_text(json.dumps(strict_json(result), indent=2, allow_nan=False))
     os.replace(tmp, run_dir / RESULT)
 
 

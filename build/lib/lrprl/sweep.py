@@ -1,15 +1,24 @@
-"""Sweep support: validate every job of a Hydra multirun before any job starts.
+"""Launch support: check a launch before Hydra writes anything (a Hydra callback, registered in
+``conf/train.yaml``).
 
-Hydra composes a job's config only when the launcher reaches it, so a misspelt entity in the
-last of 420 jobs would surface hours in. :class:`ValidateSweep` (a Hydra callback, registered in
-``conf/train.yaml``) expands the sweep the way the basic sweeper does, composes each distinct job
-config (seeds dropped: they cannot make a name invalid) and checks its env, entity and joint
-names; any error stops the multirun (exit status 1) with every message before a job is launched.
+A multirun: Hydra composes a job's config only when the launcher reaches it, so a misspelt
+entity in the last of 420 jobs would surface hours in. :class:`ValidateLaunch` expands the sweep
+the way the basic sweeper does, composes each distinct job config (seeds dropped: they cannot
+make a name invalid) and checks it (:func:`lrprl.config.check_job`), and checks that a SLURM
+launcher has a cluster to submit to; any error stops the multirun (exit status 1) with every
+message before a job is launched or a file written.
+
+A single run: before Hydra creates the run directory and writes its ``.hydra/`` there, the
+directory must be creatable and every run of the job must be free of another config's result or
+checkpoints (:func:`lrprl.run.check`), so a refused relaunch leaves the run it refused untouched.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
+import shutil
+import subprocess
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
@@ -28,14 +37,62 @@ def job_overrides(config) -> list[list[str]]:
     return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
 
 
-class ValidateSweep(Callback):
+def check_slurm(launcher) -> None:
+    """A ``ValueError`` unless this machine can submit to a SLURM cluster (``sbatch`` on the
+    PATH and ``sinfo`` answering), for a submitit SLURM launcher; nothing for the others."""
+    if "SlurmLauncher" not in str(launcher.get("_target_", "")):
+        return
+    if not shutil.which("sbatch"):
+        raise ValueError("hydra/launcher=slurm: no sbatch on this machine's PATH (no SLURM client installed)")
+    try:
+        probe = subprocess.run(["sinfo", "-h", "-o", "%P"], capture_output=True, text=True, timeout=20)
+        reason = probe.stderr.strip().splitlines()[-1] if probe.returncode else ""
+    except (OSError, subprocess.TimeoutExpired) as e:
+        reason = str(e)
+    if reason:
+        raise ValueError(f"hydra/launcher=slurm: no SLURM cluster answers here (sinfo: {reason})")
+
+
+def job_config(config) -> dict:
+    """The job's own config (Hydra's node dropped) as plain data."""
+    from omegaconf import open_dict
+
+    from lrprl.run import plain_config
+
+    job = copy.deepcopy(config)
+    with open_dict(job):
+        del job["hydra"]
+    return plain_config(job)
+
+
+class ValidateLaunch(Callback):
+    def on_run_start(self, config, **kwargs) -> None:
+        from lrprl.apps import check_output_dir
+        from lrprl.config import check_job, resolve_device
+        from lrprl.run import RunDirConflict, check, config_hash, member_dirs
+
+        try:
+            job_dir = check_output_dir(config.hydra.run.dir, "hydra.run.dir")
+            job = job_config(config)
+            runs = check_job(job)
+            for run, run_dir in zip(runs, member_dirs(job_dir, job, runs).values()):
+                check(run_dir, config_hash(run))
+            resolve_device(job["device"])  # (loads torch: last, after every check that does not)
+        except (ValueError, RunDirConflict) as e:
+            raise SystemExit(f"lrprl-train: {e}") from None
+
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.config import check_one_shape, check_train, member_configs
-        from lrprl.envs import env_kwargs
+        from lrprl.apps import check_output_dir
+        from lrprl.config import check_job
         from lrprl.run import plain_config
 
+        try:
+            check_slurm(config.hydra.launcher)
+            check_output_dir(config.hydra.sweep.dir, "hydra.sweep.dir")
+        except ValueError as e:
+            raise SystemExit(f"lrprl: {e}; no job was started") from None
         try:
             jobs = job_overrides(config)
         except Exception as e:  # a sweeper value that cannot be resolved, e.g. a bad ensemble.size
@@ -46,11 +103,7 @@ class ValidateSweep(Callback):
         for job in sorted(distinct):
             try:
                 job_config = plain_config(compose(config_name="train", overrides=list(job)))
-                check_train(job_config)
-                members = member_configs(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
-                for member in members:
-                    env_kwargs(member)  # every setting a job trains (ensemble.settings)
-                check_one_shape(members)
+                check_job(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
             except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +131,14 @@ def report(
     rows = collect(sweeps)
     if not rows:
         raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
+    if not any(r["status"] == "done" for r in rows):
+        statuses = Counter(r["status"] for r in rows)
+        first = next(r for r in rows if r.get("error")) if any(r.get("error") for r in rows) else rows[0]
+        raise ValueError(
+            f"nothing to report under {', '.join(map(str, sweeps))}: no run is done "
+            f"({', '.join(f'{n} {s}' for s, n in sorted(statuses.items()))}; e.g. {first['run_dir']}: "
+            f"{first.get('error') or first['status']})"
+        )
     relevance = _read_relevance(relevance_path, {r.get("env") for r in rows}) if relevance_path else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # only once the inputs are good

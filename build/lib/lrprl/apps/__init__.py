@@ -7,6 +7,26 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def register() -> None:
+    """Register the apps' schemas (``train_schema``, ``explain_schema``, ``report_schema``,
+    ``video_schema``) and the ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
+    from hydra.core.config_store import ConfigStore
+
+    from lrprl.apps.schemas import ExplainConfig, ReportConfig, VideoConfig
+    from lrprl.config import TrainConfig
+    from lrprl.resolvers import register_resolvers
+
+    store = ConfigStore.instance()
+    for name, node in (
+        ("train", TrainConfig),
+        ("explain", ExplainConfig),
+        ("report", ReportConfig),
+        ("video", VideoConfig),
+    ):
+        store.store(name=f"{name}_schema", node=node)
+    register_resolvers()
+
+
 @contextmanager
 def one_line_errors(app: str, errors: tuple[type[BaseException], ...], reraise: bool = False):
     """Turn the user's errors (bad input, a locked or conflicting run) into one line on stderr and

@@ -5,16 +5,20 @@ from __future__ import annotations
 import hydra
 from omegaconf import OmegaConf
 
-from lrprl.apps import check_output_dir, one_line_errors
-from lrprl.apps.schemas import explain_dir
+from lrprl.apps import check_output_dir, one_line_errors, register
+from lrprl.apps.schemas import ExplainConfig, explain_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import register
+from lrprl.config import check_keys
+from lrprl.run import plain_config
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="explain")
 def main(cfg) -> None:
+    with one_line_errors("lrprl-explain", (ValueError,)):
+        check_keys(plain_config(cfg), ExplainConfig)  # before torch loads
+        out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
     import torch
 
     from lrprl.analysis.heatmap_reading import describe
@@ -25,7 +29,6 @@ def main(cfg) -> None:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError, CheckpointError)):
-        out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
         rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
         rule = make_rule(rule.pop("name"), **rule)
         report = explain(

@@ -4,20 +4,23 @@ from __future__ import annotations
 
 import hydra
 
-from lrprl.apps import check_output_dir, one_line_errors
-from lrprl.apps.schemas import report_dir
+from lrprl.apps import check_output_dir, one_line_errors, register
+from lrprl.apps.schemas import ReportConfig, report_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import register
+from lrprl.config import check_keys
+from lrprl.run import plain_config
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="report")
 def main(cfg) -> None:
+    with one_line_errors("lrprl-report", (ValueError,)):
+        check_keys(plain_config(cfg), ReportConfig)
+        out = check_output_dir(report_dir(cfg.out, cfg.sweeps), "out")
     from lrprl.analysis.report import report
 
     with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):
-        out = check_output_dir(report_dir(cfg.out, cfg.sweeps), "out")
         full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name, cfg.correction.name, cfg.alpha)
     for tag, section in full.items():
         if tag.endswith("_adaptation"):

@@ -8,10 +8,11 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 
-from lrprl.apps import one_line_errors
-from lrprl.config import register
+from lrprl.apps import one_line_errors, register
 
-CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")  # lrprl/conf: package data (the top-level conf/ links to it)
+CONF_DIR = str(
+    Path(__file__).resolve().parents[1] / "conf"
+)  # lrprl/conf: package data (the top-level conf/ links to it)
 register()
 
 
@@ -29,26 +30,27 @@ def threads_per_job(hydra_cfg) -> int:
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
 def main(cfg) -> float:
-    import torch
+    hydra_cfg = HydraConfig.get()
+    multirun = hydra_cfg.mode.name == "MULTIRUN"
+    import torch  # (the config was checked before Hydra wrote anything: lrprl.sweep.ValidateLaunch)
 
-    from lrprl.checkpoint import CheckpointError  # heavy imports after Hydra has validated the config
+    from lrprl.checkpoint import CheckpointError
     from lrprl.explain import during_training
     from lrprl.run import RunDirConflict, RunLocked
     from lrprl.sac import train_job
 
-    hydra_cfg = HydraConfig.get()
-    multirun = hydra_cfg.mode.name == "MULTIRUN"
     if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
         torch.set_num_threads(threads_per_job(hydra_cfg))
     errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
     with one_line_errors("lrprl-train", errors, reraise=multirun):
         results = train_job(cfg, hydra_cfg.runtime.output_dir, on_eval_of=during_training)
+    finals = []
     for run_dir, result in results.items():
-        print(
-            f"{result['status']}: {result['frames']} frames, final performance {result['final_performance']:.3f}"
-            f" -> {run_dir}"
-        )
-    return sum(r["final_performance"] for r in results.values()) / len(results)
+        final = result["final_performance"]
+        shown = "- (no evaluation)" if final is None else f"{final:.3f}"
+        print(f"{result['status']}: {result['frames']} frames, final performance {shown} -> {run_dir}")
+        finals += [] if final is None else [final]
+    return sum(finals) / len(finals) if finals else float("nan")  # Hydra's job return (for a sweeper)
 
 
 if __name__ == "__main__":

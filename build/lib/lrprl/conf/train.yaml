@@ -24,5 +24,5 @@ hydra:
   job:
     chdir: false
   callbacks:
-    validate_sweep:   # every job's names are checked before any job starts
-      _target_: lrprl.sweep.ValidateSweep
+    validate_launch:   # a run's or every sweep job's config and directories checked before anything is written
+      _target_: lrprl.sweep.ValidateLaunch

@@ -1,14 +1,18 @@
 """Environments of the paper and any MuJoCo robot: the robot registry, the entities derived from
-its model, the joint-torque FetchReach, the graph and ablation transforms, the env factory."""
+its model, the joint-torque FetchReach, the graph and ablation transforms, the env factory.
+
+The registry, the entities and the name checks load without torch; the TorchRL side
+(:func:`make_env`, :func:`batch_envs`) is imported on first use."""
 
 from lrprl.envs.entities import EntityGraph, entity_graph
-from lrprl.envs.factory import env_kwargs, make_env, validate
+from lrprl.envs.names import env_kwargs, validate
 from lrprl.envs.robots import ROBOTS, Robot, make_gym, robot_spec
 
 __all__ = [
     "ROBOTS",
     "EntityGraph",
     "Robot",
+    "batch_envs",
     "entity_graph",
     "env_kwargs",
     "make_env",
@@ -16,3 +20,11 @@ __all__ = [
     "robot_spec",
     "validate",
 ]
+
+
+def __getattr__(name: str):
+    if name in ("make_env", "batch_envs"):  # TorchRL (and torch) load here, not at import
+        from lrprl.envs import factory
+
+        return getattr(factory, name)
+    raise AttributeError(f"module 'lrprl.envs' has no attribute {name!r}")

@@ -222,8 +222,8 @@ def _gym_spec(env_id: str):
     if module:
         try:
             importlib.import_module(module)
-        except ImportError as e:
-            raise ValueError(f"env {env_id!r}: cannot import {module!r} ({e})") from None
+        except Exception as e:  # ImportError, and a module that fails as it runs (SyntaxError, …)
+            raise ValueError(f"env {env_id!r}: cannot import {module!r} ({type(e).__name__}: {e})") from None
     try:
         return gym.spec(name)
     except gym.error.Error:
@@ -252,6 +252,13 @@ def make_gym(
         elif value:
             having = ", ".join(r.name for r in ROBOTS.values() if key in r.options)
             raise ValueError(f"{key} applies to {having} only")
-    env = gym.make(robot.env_id, **kwargs)
+    try:
+        env = gym.make(robot.env_id, **kwargs)
+    except (
+        OSError,
+        ValueError,
+        TypeError,
+    ) as e:  # a robot of the user's whose MJCF file is missing or broken
+        raise ValueError(f"env {robot.env_id!r} cannot be built: {type(e).__name__}: {e}") from None
     _require_mujoco(robot.name, env)
     return robot.wrap(env)

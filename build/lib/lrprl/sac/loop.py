@@ -28,8 +28,7 @@ from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
 from lrprl import run
-from lrprl.config import check_one_shape, check_train, member_configs, resolve_device
-from lrprl.envs import env_kwargs
+from lrprl.config import check_runs, check_train, member_configs, resolve_device
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
@@ -70,9 +69,7 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
     if base["torch_threads"]:
         torch.set_num_threads(base["torch_threads"])
     configs = {key: _member_config(base, key) for key in run_dirs}
-    for config in configs.values():
-        env_kwargs(config)  # every member's names, before anything is written
-    check_one_shape(list(configs.values()))
+    check_runs(list(configs.values()))  # every member's names, before anything is written
     sources = {key: run.source_run(c) if c.get("init_from") else None for key, c in configs.items()}
     for key, config in configs.items():  # every member's directory, read only: a conflict stops all
         run.check(Path(run_dirs[key]), run.config_hash(config))
@@ -165,7 +162,7 @@ def _train_together(members: list[Member], keys, device, preemption=None) -> Non
     active = [m for m in members if m.progress.frames < budget["total_frames"]]
     for m in members:
         if m not in active:
-            m.finish("done")
+            m.finish_restored()
     if not active:
         return
     collection = None

@@ -6,6 +6,7 @@ checkpoint, finish. What it trains with, the stacked SAC state, lives in the loo
 from __future__ import annotations
 
 import os
+import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,13 +121,29 @@ class Member:
         torch.save(self.actor.state_dict(), tmp)
         os.replace(tmp, self.run_dir / run.POLICY)
 
+    def finish_restored(self) -> None:
+        """A run restored at its last frame — killed after its final checkpoint, before it was
+        recorded done: what that end writes (``actor.pt`` from the checkpoint, the checkpoints
+        pruned), then ``done``."""
+        if not (self.run_dir / run.POLICY).is_file():
+            self.actor.load_state_dict(self.saved["actor"])
+            self.save_policy()
+        checkpoint.prune(self.run_dir / run.CHECKPOINTS)
+        self.finish("done")
+
     def finish(self, status: str, error: str | None = None) -> None:
         """Close the log and write ``result.json`` with ``status``."""
         self.result.update(status=status, **self.progress.summary(self.config["budget"]["final_k"]))
         if error:
             self.result["error"] = error
         if self.writer is not None:
-            self.writer.close()
+            try:
+                self.writer.close()
+            except OSError as e:  # a full disk: the log keeps what it flushed (lrprl-inspect --recover)
+                print(
+                    f"lrprl: could not finish {self.run_dir / run.LOG} ({e}); status {status}",
+                    file=sys.stderr,
+                )
             self.writer = None
         write_result(self.run_dir, self.result)
 

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 from dataclasses import dataclass, field
@@ -28,13 +27,14 @@ class Progress:
     evals: list[dict] = field(default_factory=list)
 
     def summary(self, final_k: int) -> dict:
-        """``result.json``'s numbers: final performance = mean eval return of the last ``final_k``."""
+        """``result.json``'s numbers: final performance = mean eval return of the last ``final_k``
+        (``None`` for a run without evaluations, ``budget.eval_every=0``)."""
         last = self.evals[-final_k:]
         out = {
             "frames": self.frames,
             "episodes": self.episodes,
             "updates": self.updates,
-            "final_performance": sum(e["return"] for e in last) / len(last) if last else math.nan,
+            "final_performance": sum(e["return"] for e in last) / len(last) if last else None,
             "eval_curve": self.evals,
         }
         if last and "success" in last[0]:
