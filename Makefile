@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -22,11 +22,11 @@ $(STAMP): pyproject.toml constraints.txt
 	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
-# the suite on TEST_JOBS workers (pytest-xdist), one test module per worker at a time (a module's
-# fixtures, such as the SLURM cluster, are set up once)
+# the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
+# (xdist_group: its cluster is started once); the 25 slowest tests listed at the end
 TEST_JOBS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadscope
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadgroup --durations=25
 
 # The suite against torch 2.11 (the oldest torch the pinned torchrl 0.15 / tensordict 0.15 take,
 # and the GPU machines' build) in a side environment: constraints.txt with torch replaced.
@@ -70,6 +70,10 @@ explain-agents: $(STAMP)
 # the unit tests only (no training): under a minute on 2 cores
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m fast
+
+# the tests that train, sweep or launch a cluster (the complement of test-fast)
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadgroup -m slow
 
 # The whole pipeline at a reduced scale (FetchReachJoint, gravity compensated): GN agents,
 # their LRP explanation, the occlusion + blocking sweep with MLP agents, the report.

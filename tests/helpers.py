@@ -18,6 +18,7 @@ TINY = [
     "net.mlp_hidden=[32,32]",
     "sac.batch_size=32",
     "sac.buffer_size=5000",
+    "sac.utd=0.25",  # a quarter update per frame: the tests check bookkeeping, not learning
     "progress=false",
     "device=cpu",
     "torch_threads=1",

@@ -17,17 +17,17 @@ from pathlib import Path
 import pytest
 from helpers import TINY
 
-pytestmark = pytest.mark.slurm
+pytestmark = [pytest.mark.slurm, pytest.mark.xdist_group("slurm")]  # one worker: one cluster
 
 BIN = os.path.dirname(sys.executable)
 CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
-SHORT = ["sac.utd=0.25", "budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
+SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
 # ~50 s alone: it reaches the time limit (1 min), SLURM's warning `signal_delay_s` = 45 s ahead
 # arriving 15-45 s after the start (SLURM checks the limits every 30 s); earlier, a loaded
 # machine can still be importing torch when it comes, before any handler is there to catch it
-LONG = ["sac.utd=0.25", "budget.total_frames=16000", "budget.eval_every=4000", "budget.checkpoint_every=2000"]
+LONG = ["budget.total_frames=16000", "budget.eval_every=4000", "budget.checkpoint_every=2000"]
 
 
 def _why_not() -> str:

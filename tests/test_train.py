@@ -101,7 +101,7 @@ def test_a_non_finite_loss_marks_the_run_diverged_and_keeps_the_last_checkpoint(
     def poisoned(self, td):
         out = forward(self, td)
         calls[0] += 1
-        if calls[0] > 250 and self.size == size:  # after the first checkpoint (frame 200 + 50 updates)
+        if calls[0] > 60 and self.size == size:  # after the first checkpoint (frame 200 + 12 updates)
             out["loss_qvalue"][0] = float("nan")  # member 0 (seed 0) only
         return out
 

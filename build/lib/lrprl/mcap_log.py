@@ -213,7 +213,9 @@ class MCAPLogger(Logger):
         )
 
     def log_histogram(self, name: str, data, **kwargs) -> None:
-        raise NotImplementedError(f"MCAPLogger does not store histograms ({name}): log summary scalars instead")
+        raise NotImplementedError(
+            f"MCAPLogger does not store histograms ({name}): log summary scalars instead"
+        )
 
     def __repr__(self) -> str:
         return f"MCAPLogger({self._writer.path})"

@@ -15,7 +15,10 @@ import hydra  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
+from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
+from lrprl.config import check_keys  # noqa: E402
+from lrprl.run import plain_config, read_result  # noqa: E402
 
 register()
 
@@ -30,7 +33,9 @@ def main(cfg) -> None:
         if result is None:
             raise FileNotFoundError(f"run={cfg.run}: no trained run there (no readable result.json)")
         if result.get("status") != "done":  # as lrprl-explain: a run is shown once it is done
-            raise ValueError(f"run={cfg.run}: the run is {result.get('status')}, not done; relaunch it to finish it")
+            raise ValueError(
+                f"run={cfg.run}: the run is {result.get('status')}, not done; relaunch it to finish it"
+            )
         out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
     from lrprl.checkpoint import CheckpointError
     from lrprl.lrp import make_rule
