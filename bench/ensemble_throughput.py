@@ -32,7 +32,7 @@ from lrprl.config import TrainConfig
 from lrprl.nets.builders import obs_keys
 from lrprl.run import config_hash, plain_config
 from lrprl.sac import train
-from lrprl.sac.loop import Stack, _updates
+from lrprl.sac.loop import Trainer
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
@@ -99,13 +99,13 @@ def members(cfg: dict, k: int, device, root: str) -> list:
     return out
 
 
-def rate(stack: Stack, group: list, n: int, device) -> float:
-    """Per-agent updates/s of the training loop's update step."""
+def rate(trainer: Trainer, n: int, device) -> float:
+    """Per-agent updates/s of the training loop's update step (sampling included)."""
     start = time.perf_counter()
-    _updates(stack, group, n, device)
+    trainer.update(n)
     if device.type == "cuda":
         torch.cuda.synchronize()
-    return len(group) * n / (time.perf_counter() - start)
+    return len(trainer.members) * n / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -142,19 +142,19 @@ def main() -> None:
                 cfg = config(net, args.device)
                 group = members(cfg, k, device, root)
                 keys = obs_keys(cfg["net"]["kind"])
-                lone = [Stack([m], keys, [None]) for m in group]
-                stacks = {p: Stack(group, keys, [None] * k) for p in ("fp32", "bf16")}
-                stacks["bf16"].loss.precision = "bf16"
+                lone = [Trainer([m], keys, device) for m in group]
+                stacks = {p: Trainer(group, keys, device) for p in ("fp32", "bf16")}
+                stacks["bf16"].stack.loss.precision = "bf16"
                 times = {"lone": [], "fp32": [], "bf16": []}
-                rate(lone[0], group[:1], 2, device)  # warm up
-                for stack in stacks.values():
-                    rate(stack, group, 2, device)
+                rate(lone[0], 2, device)  # warm up
+                for trainer in stacks.values():
+                    rate(trainer, 2, device)
                 for _ in range(args.repeats):
-                    times["lone"].append(
-                        k / sum(1 / rate(s, [m], args.updates, device) for s, m in zip(lone, group))
-                    )
-                    for prec, stack in stacks.items():
-                        times[prec].append(rate(stack, group, args.updates, device))
+                    times["lone"].append(k / sum(1 / rate(t, args.updates, device) for t in lone))
+                    for prec, trainer in stacks.items():
+                        times[prec].append(rate(trainer, args.updates, device))
+                for trainer in (*lone, *stacks.values()):
+                    trainer.collection.shutdown()
                 for m in group:
                     m.finish("done")
             med = {key: statistics.median(v) for key, v in times.items()}

@@ -29,7 +29,7 @@ from lrprl.config import NetKind, TrainConfig
 from lrprl.nets.builders import obs_keys
 from lrprl.run import plain_config
 from lrprl.sac import train
-from lrprl.sac.loop import Stack
+from lrprl.sac.loop import Trainer
 
 
 class PlainSAC:
@@ -100,7 +100,7 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float, fl
             config | {"sac": config["sac"] | {"buffer_size": 10_000}}, 1, torch.device("cpu"), root
         )
         keys = obs_keys(net)
-        stack = Stack([m], keys, [None])
+        trainer = Trainer([m], keys, torch.device("cpu"))
         loss = SACLoss(m.actor, _qvalue(net, m), num_qvalue_nets=2, target_entropy="auto", delay_qvalue=True)
         loss.make_value_estimator(gamma=0.99)
         target, optimizer = SoftUpdate(loss, tau=0.005), torch.optim.Adam(loss.parameters(), lr=3e-4)
@@ -119,7 +119,7 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float, fl
             optimizer.step()
             target.step()
 
-        ours = lambda: rate(stack, [m], 1, torch.device("cpu"))  # noqa: E731
+        ours = lambda: rate(trainer, 1, torch.device("cpu"))  # noqa: E731
         pt = lambda: plain.update(batch())  # noqa: E731
         time_updates(ours, 5), time_updates(torchrl, 5), time_updates(pt, 5)  # warm-up
         a, b, c = [], [], []
@@ -127,6 +127,7 @@ def bench_update(net: str, updates: int, repeats: int) -> tuple[float, float, fl
             a.append(time_updates(ours, updates))
             b.append(time_updates(torchrl, updates))
             c.append(time_updates(pt, updates))
+        trainer.collection.shutdown()
         m.finish("done")
     return statistics.median(a), statistics.median(b), statistics.median(c)
 

@@ -12,7 +12,7 @@ from helpers import config
 from lrprl.config import resolve_device
 from lrprl.nets.builders import obs_keys
 from lrprl.run import config_hash, plain_config
-from lrprl.sac.loop import Stack, _updates
+from lrprl.sac.loop import Trainer
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
@@ -30,9 +30,11 @@ def test_every_tensor_of_an_update_lives_on_the_device(device, net, tmp_path):
         m = open_member(c, config_hash(c), tmp_path / f"seed{seed}", None, dev, [])
         m.buffer.extend(m.env.rollout(100, break_when_any_done=False).select(*batch_keys(obs_keys(net))))
         members.append(m)
-    stack = Stack(members, obs_keys(net), [None, None])
-    stack, left = _updates(stack, members, 3, dev)
-    assert left == members and all(m.progress.updates == 3 for m in members)
+    trainer = Trainer(members, obs_keys(net), dev)
+    trainer.update(3)
+    trainer.collection.shutdown()
+    stack = trainer.stack
+    assert trainer.members == members and all(m.progress.updates == 3 for m in members)
     on = {t.device.type for t in (*stack.loss.parameters(), *stack.loss.buffers())}
     on |= {
         v.device.type

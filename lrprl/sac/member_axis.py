@@ -70,7 +70,7 @@ class MemberAxisNet:
         for n, (w, b) in enumerate(self.layers):
             x = torch.baddbmm(tensors[b].unsqueeze(1), x, tensors[w].transpose(1, 2))
             if n < len(self.layers) - 1:
-                x = torch.relu(x)
+                x = x.relu_()  # (in place: baddbmm's gradient needs its inputs, not its output)
         return x
 
     def vmap(self, tensors: list[torch.Tensor], *inputs: torch.Tensor):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import os
 import shutil
 import subprocess
 
@@ -44,6 +45,9 @@ def check_slurm(launcher) -> None:
         return
     if not shutil.which("sbatch"):
         raise ValueError("hydra/launcher=slurm: no sbatch on this machine's PATH (no SLURM client installed)")
+    conf = os.environ.get("SLURM_CONF", "/etc/slurm/slurm.conf")
+    if not os.path.isfile(conf):  # (sinfo would look for a configless server for ~20 s first)
+        raise ValueError(f"hydra/launcher=slurm: no SLURM configuration here ({conf} does not exist)")
     try:
         probe = subprocess.run(["sinfo", "-h", "-o", "%P"], capture_output=True, text=True, timeout=20)
         reason = probe.stderr.strip().splitlines()[-1] if probe.returncode else ""

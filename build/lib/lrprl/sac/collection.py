@@ -37,16 +37,14 @@ class StackedPolicy(torch.nn.Module):
         loc, scale = loc.squeeze(1), scale.squeeze(1)
         if not self.armed:  # (a call outside collection: the collector probing its policy)
             return loc, scale, torch.tanh(loc)
-        draws = []
-        for m in self.members:
-            with m.stream():
-                if self.random:
-                    draws.append(m.env.rand_action()["action"])
-                else:
-                    draws.append(torch.empty(loc.shape[-1], device=loc.device).normal_())
         if self.random:
+            draws = []
+            for m in self.members:
+                with m.stream():  # (the spec draws from torch's global generator)
+                    draws.append(m.env.rand_action()["action"])
             return loc, scale, torch.stack(draws).to(loc.device)
-        return loc, scale, loss.sample(loc, scale, torch.stack(draws))[0]
+        eps = torch.stack([torch.randn(loc.shape[-1], generator=m.generator) for m in self.members])
+        return loc, scale, loss.sample(loc, scale, eps.to(loc.device))[0]
 
 
 class BatchedCollection:

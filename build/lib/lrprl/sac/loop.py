@@ -4,15 +4,16 @@
         collect   one batched env step per frame for all members (random actions until
                   ``init_random_frames``), each member's rows into its own replay buffer
         update    past ``init_random_frames``, ``utd`` × frames times: each member samples its
-                  batch and draws ε', ε from its own stream; one :class:`StackedSACLoss`
+                  batch and draws ε', ε from its own generator; one :class:`StackedSACLoss`
                   step (Adam) and TorchRL's ``SoftUpdate`` of the target critics
-        evaluate  every ``eval_every`` frames and at the end (:meth:`Member.evaluate`)
+        evaluate  every ``eval_every`` frames and at the end: every member's deterministic
+                  episodes in one batched env (:class:`BatchedEvaluation`)
         checkpoint every ``checkpoint_every`` frames and at the end (:meth:`Member.save`),
                   and at once when the scheduler warns of a preemption (:mod:`lrprl.preemption`)
 
 A member whose loss is not finite is recorded ``diverged`` and leaves the stack; the others go
 on as they would have. Done runs are not retrained; members resumed at different frames train
-in groups of equal frame count.
+in groups of equal frame count, each a :class:`Trainer`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from itertools import groupby
 from pathlib import Path
 
 import torch
+from tensordict import TensorDict
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
@@ -32,6 +34,7 @@ from lrprl.config import check_runs, check_train, member_configs, resolve_device
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
+from lrprl.sac.evaluation import BatchedEvaluation
 from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
 from lrprl.sac.member import Member, open_member
 from lrprl.sac.member_state import export_policy, load_member_sac, load_moments, member_state
@@ -87,7 +90,7 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
         by_frames = sorted((m for _, m in members), key=lambda m: m.progress.frames)
         try:
             for _, group in groupby(by_frames, key=lambda m: m.progress.frames):
-                _train_together(list(group), keys, device, preemption)
+                train_together(list(group), keys, device, preemption)
         except Preempted as e:
             for m in by_frames:  # the groups not reached: at their checkpoints already
                 if m.result["status"] == "running":
@@ -127,7 +130,8 @@ class Stack:
 
     def __init__(self, members: list[Member], keys, states: list[dict | None]):
         config = members[0].config
-        sac, n_actions = config["sac"], members[0].env.action_spec.shape[-1]
+        sac = config["sac"]
+        self.n_actions = n_actions = members[0].env.action_spec.shape[-1]
         spec = members[0].env.action_spec.space
         if not (torch.all(spec.low == -1) and torch.all(spec.high == 1)):
             raise ValueError("the policies' actions must lie in [-1, 1] (TanhNormal without rescaling)")
@@ -155,42 +159,20 @@ class Stack:
         self.target.step()
 
 
-def _train_together(members: list[Member], keys, device, preemption=None) -> None:
-    """Members at the same frame count, in lockstep (module docstring)."""
-    config = members[0].config
-    budget = config["budget"]
-    active = [m for m in members if m.progress.frames < budget["total_frames"]]
+def train_together(members: list[Member], keys, device, preemption=None) -> None:
+    """Members at the same frame count, in lockstep (module docstring); a member the
+    exception of another stops is recorded ``failed`` with its reason."""
+    budget = members[0].config["budget"]
     for m in members:
-        if m not in active:
+        if m.progress.frames >= budget["total_frames"]:
             m.finish_restored()
+    active = [m for m in members if m.result["status"] == "running"]
     if not active:
         return
-    collection = None
+    trainer = None
     try:
-        stack = Stack(active, keys, [m.saved for m in active])
-        # where each env stands: a checkpoint's (an adapting run's saved state has networks only)
-        resumed = [m.saved if m.saved and "env" in m.saved else None for m in active]
-        collection = BatchedCollection(active, stack.loss, device, resumed)
-        for m in active:
-            m.saved = None  # restored into the stack and the envs: not kept beside them
-        if active[0].progress.frames == 0 and config.get("init_from") and budget["eval_every"] > 0:
-            _evaluate(active, stack)  # the trained policy, unchanged, on the broken robot
-        first = active[0].progress.frames
-        with tqdm(
-            total=budget["total_frames"], initial=first, disable=not config["progress"], unit="frame"
-        ) as bar:
-            clock = [time.perf_counter(), first]
-            while active:
-                before = active[0].progress.frames
-                stack, collection, active, frames = _batch(stack, collection, active, device, clock)
-                bar.update(frames - before)
-                if active and preemption is not None and preemption.pending():
-                    if not _crossed(before, frames, budget["checkpoint_every"]):  # (else just written)
-                        _checkpoint(active, stack, collection)
-                    reason = f"{preemption.describe()} at frame {frames}: checkpointed; relaunch to resume"
-                    for m in active:
-                        m.finish(preemption.status(), reason)
-                    raise Preempted(reason)
+        trainer = Trainer(active, keys, device)
+        trainer.run(preemption)
     except Preempted:
         raise
     except BaseException as e:
@@ -199,102 +181,173 @@ def _train_together(members: list[Member], keys, device, preemption=None) -> Non
                 m.finish("failed", f"{type(e).__name__}: {e}")
         raise
     finally:
-        if collection is not None:
-            collection.shutdown()
+        if trainer is not None:
+            trainer.collection.shutdown()
 
 
-def _batch(stack: Stack, collection, active: list[Member], device, clock):
-    """One batch of the loop: collect → store → update → evaluate / checkpoint. Returns
-    ``(stack, collection, members still training, frames)``."""
-    config = active[0].config
-    budget = config["budget"]
-    before = active[0].progress.frames
-    for m, batch in zip(active, collection.collect(random=before < budget["init_random_frames"])):
-        m.store(batch.reshape(-1), stack.loss.batch_keys)
-    frames = active[0].progress.frames  # every member's: they move in lockstep
-    if frames > budget["init_random_frames"]:
-        stack, left = _updates(stack, active, max(1, round((frames - before) * config["sac"]["utd"])), device)
-        if not left:
-            return stack, collection, [], frames
-        if len(left) < len(active):
-            collection = collection.without([active.index(m) for m in left], stack.loss, device)
-            active = left
-    _end_of_batch(active, stack, collection, before, frames, clock)
-    if frames >= budget["total_frames"]:
-        for m in active:
-            m.finish("done")
-        active = []
-    return stack, collection, active, frames
+class Trainer:
+    """The members of one lockstep group and what trains them: the :class:`Stack`, the batched
+    collection and evaluation over the members still training, and the clock. One batch::
 
+        collect → (past the random phase) update × round(utd · frames) → evaluate / checkpoint
+    """
 
-def _evaluate(members: list[Member], stack: Stack) -> None:
-    for k, m in enumerate(members):
-        export_policy(stack.loss, k, m.policy_net)
-        with m.stream():
-            m.evaluate()
-
-
-def _end_of_batch(members: list[Member], stack: Stack, collection, before: int, frames: int, clock) -> None:
-    """Evaluate and checkpoint where their schedules were crossed (and at the end); log frames/s."""
-    budget = members[0].config["budget"]
-    end = frames >= budget["total_frames"]
-    if budget["eval_every"] > 0 and (_crossed(before, frames, budget["eval_every"]) or end):
-        _evaluate(members, stack)
-    now = time.perf_counter()
-    rate = (frames - clock[1]) / max(now - clock[0], 1e-9)
-    clock[:] = [now, frames]
-    for m in members:
-        m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
-    if _crossed(before, frames, budget["checkpoint_every"]) or end:
-        _checkpoint(members, stack, collection)
-    if end:
+    def __init__(self, members: list[Member], keys, device):
+        self.members, self.device = members, device
+        self.config = members[0].config
+        self.budget = self.config["budget"]
+        self.stack = Stack(members, keys, [m.saved for m in members])
+        # where each env stands: a checkpoint's (an adapting run's saved state has networks only)
+        resumed = [m.saved if m.saved and "env" in m.saved else None for m in members]
+        self.collection = BatchedCollection(members, self.stack.loss, device, resumed)
+        self.evaluation = BatchedEvaluation(members, self.stack.loss, device)
         for m in members:
-            m.save_policy()
+            m.saved = None  # restored into the stack and the envs: not kept beside them
+        self.clock = (time.perf_counter(), self.frames)
 
+    @property
+    def frames(self) -> int:
+        """Every member's frame count: they move in lockstep."""
+        return self.members[0].progress.frames
 
-def _checkpoint(members: list[Member], stack: Stack, collection) -> None:
-    for k, m in enumerate(members):
-        export_policy(stack.loss, k, m.policy_net)
-        m.save(member_state(stack.loss, stack.optimizer, k) | collection.state(k))
+    def run(self, preemption=None) -> None:
+        """Batches until every member is done or has left; a pending preemption checkpoints the
+        members and raises :class:`Preempted`."""
+        budget = self.budget
+        if self.frames == 0 and self.config.get("init_from") and budget["eval_every"] > 0:
+            self.evaluate()  # the trained policy, unchanged, on the broken robot
+        with tqdm(
+            total=budget["total_frames"],
+            initial=self.frames,
+            disable=not self.config["progress"],
+            unit="frame",
+        ) as bar:
+            while self.members:
+                before = self.collect()
+                bar.update(self.frames - before)
+                if self.frames > budget["init_random_frames"]:
+                    self.update(max(1, round((self.frames - before) * self.config["sac"]["utd"])))
+                if not self.members:
+                    return
+                self.end_of_batch(before)
+                if self.members and preemption is not None and preemption.pending():
+                    if not _crossed(before, self.frames, budget["checkpoint_every"]):  # (else just written)
+                        self.checkpoint()
+                    reason = (
+                        f"{preemption.describe()} at frame {self.frames}: checkpointed; relaunch to resume"
+                    )
+                    for m in self.members:
+                        m.finish(preemption.status(), reason)
+                    raise Preempted(reason)
+
+    def collect(self) -> int:
+        """One batch of ``frames_per_batch`` frames per member into its replay buffer (random
+        actions until ``init_random_frames``); returns the frame count before it."""
+        before = self.frames
+        batches = self.collection.collect(random=before < self.budget["init_random_frames"])
+        for m, batch in zip(self.members, batches):
+            m.store(batch.reshape(-1), self.stack.loss.batch_keys)
+        return before
+
+    def sample(self) -> TensorDict:
+        """Every member's batch ``[K, B]`` with its draws ε' (``("next", "noise")``) and ε
+        (``noise``), from its own generator in the order ``SACLoss`` draws them — the batch
+        indices (as TorchRL's ``RandomSampler``: ``randint(len(buffer), (B,))``), ε', ε — so a
+        member draws what its lone run draws. The rows are gathered from the members' storages
+        directly, one ``index_select`` per key (what ``buffer.sample()`` returns, without its
+        per-call TensorDict work)."""
+        size, n_actions = self.config["sac"]["batch_size"], self.stack.n_actions
+        keys = self.stack.loss.batch_keys
+        columns = [[] for _ in keys]
+        noises = ([], [])
+        for m in self.members:
+            storage = m.buffer.storage
+            index = torch.randint(0, len(storage), (size,), generator=m.generator)
+            for noise in noises:
+                noise.append(torch.randn(size, n_actions, generator=m.generator))
+            data, index = storage._storage, index.to(storage.device)  # (the storage's TensorDict)
+            for column, key in zip(columns, keys):
+                column.append(data.get(key).index_select(0, index))
+        batch = TensorDict({}, batch_size=[len(self.members), size], device=self.device)
+        for key, column in zip(keys, columns):
+            batch.set(key, torch.stack(column).to(self.device))
+        batch.set(("next", "noise"), torch.stack(noises[0]).to(self.device))
+        return batch.set("noise", torch.stack(noises[1]).to(self.device))
+
+    def update(self, n: int) -> None:
+        """``n`` stacked SAC steps. A member whose loss is not finite is finished ``diverged``
+        (its last checkpoint kept) and leaves; its mates take the same step in a stack without
+        it, as they would have with it."""
+        for _ in range(n):
+            batch = self.sample()
+            out = self.stack.loss(batch)
+            bad = ~torch.isfinite(sum(out[key] for key in LOSSES))
+            if bad.any():
+                keep = self._leave(bad, out)
+                if not keep:
+                    return
+                batch = batch[keep]
+                out = self.stack.loss(batch)
+            self.stack.step(out)
+            for m in self.members:
+                m.progress.updates += 1
+        for k, m in enumerate(self.members):
+            metrics = {f"train/{key}": out[key][k].item() for key in METRICS}
+            m.logger.log_metrics(metrics | {"train/updates": m.progress.updates}, m.progress.frames)
+
+    def _leave(self, bad: torch.Tensor, out) -> list[int]:
+        """Finish the members ``bad`` marks ``diverged``; the rest go on in a stack, a
+        collection and an evaluation of their own. Returns the positions of those kept."""
+        for k in torch.nonzero(bad).flatten().tolist():
+            losses = {key: out[key][k].item() for key in LOSSES}
+            self.members[k].finish("diverged", str(DivergedError(f"non-finite SAC loss: {losses}")))
+        keep = [k for k in range(len(self.members)) if not bad[k]]
+        if keep:
+            states = [member_state(self.stack.loss, self.stack.optimizer, k) for k in keep]
+            members = [self.members[k] for k in keep]
+            self.stack = Stack(members, self.stack.loss.obs_keys, states)
+            self.collection = self.collection.without(keep, self.stack.loss, self.device)
+            self.evaluation = BatchedEvaluation(members, self.stack.loss, self.device)
+            self.members = members
+        else:
+            self.members = []
+        return keep
+
+    def evaluate(self) -> None:
+        """``eval_episodes`` deterministic episodes of every member, batched
+        (:class:`BatchedEvaluation`), recorded by each member (:meth:`Member.record_evaluation`)."""
+        for k, m in enumerate(self.members):
+            export_policy(self.stack.loss, k, m.policy_net)  # (the callbacks' actor)
+            m.seed_evaluation()
+        visited = self.evaluation.run(self.budget["eval_episodes"])
+        for m, states in zip(self.members, visited):
+            m.record_evaluation(states)
+
+    def checkpoint(self) -> None:
+        for k, m in enumerate(self.members):
+            export_policy(self.stack.loss, k, m.policy_net)
+            m.save(member_state(self.stack.loss, self.stack.optimizer, k) | self.collection.state(k))
+
+    def end_of_batch(self, before: int) -> None:
+        """Evaluate and checkpoint where their schedules were crossed (and at the end: the
+        policies saved, the members done); log frames/s."""
+        budget, frames = self.budget, self.frames
+        end = frames >= budget["total_frames"]
+        if budget["eval_every"] > 0 and (_crossed(before, frames, budget["eval_every"]) or end):
+            self.evaluate()
+        now = time.perf_counter()
+        rate = (frames - self.clock[1]) / max(now - self.clock[0], 1e-9)
+        self.clock = (now, frames)
+        for m in self.members:
+            m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
+        if _crossed(before, frames, budget["checkpoint_every"]) or end:
+            self.checkpoint()
+        if end:
+            for m in self.members:
+                m.save_policy()
+                m.finish("done")
+            self.members = []
 
 
 def _crossed(before: int, after: int, every: int) -> bool:
     return every > 0 and after // every > before // every
-
-
-def _updates(stack: Stack, members: list[Member], n: int, device) -> tuple[Stack, list[Member]]:
-    """``n`` stacked SAC steps: ``(stack, members still training)``. A member whose loss is not
-    finite is finished ``diverged`` (its last checkpoint kept); its mates take the same step
-    in a stack without it, as they would have with it."""
-    keys = stack.loss.batch_keys  # (the same for a stack rebuilt without a diverged member)
-    for _ in range(n):
-        batches = []
-        for m in members:
-            with m.stream():  # the order SACLoss draws in: the batch, ε' (for a'), ε (for ã)
-                batch = m.buffer.sample().select(*keys)
-                batch["next", "noise"] = torch.empty(batch["action"].shape).normal_()
-                batch["noise"] = torch.empty(batch["action"].shape).normal_()
-                batches.append(batch)
-        batch = torch.stack(batches).to(device)
-        out = stack.loss(batch)
-        bad = ~torch.isfinite(sum(out[key] for key in LOSSES))
-        if bad.any():
-            for k in torch.nonzero(bad).flatten().tolist():
-                losses = {key: out[key][k].item() for key in LOSSES}
-                members[k].finish("diverged", str(DivergedError(f"non-finite SAC loss: {losses}")))
-            keep = [k for k in range(len(members)) if not bad[k]]
-            if not keep:
-                return stack, []
-            states = [member_state(stack.loss, stack.optimizer, k) for k in keep]
-            stack, members = (
-                Stack([members[k] for k in keep], stack.loss.obs_keys, states),
-                [members[k] for k in keep],
-            )
-            out = stack.loss(batch[keep])
-        stack.step(out)
-        for m in members:
-            m.progress.updates += 1
-    for k, m in enumerate(members):
-        metrics = {f"train/{key}": out[key][k].item() for key in METRICS}
-        m.logger.log_metrics(metrics | {"train/updates": m.progress.updates}, m.progress.frames)
-    return stack, members

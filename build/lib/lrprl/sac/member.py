@@ -18,7 +18,6 @@ from torchrl.envs import EnvBase
 
 from lrprl import checkpoint, run
 from lrprl.envs import env_kwargs, make_env
-from lrprl.lrp.algorithm import rollout_states
 from lrprl.mcap_log import MCAPLogger, McapWriter
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import build_qvalue
@@ -47,7 +46,7 @@ class Member:
     writer: McapWriter | None
     on_eval: list
     logger: MCAPLogger | None = None
-    rng: torch.Tensor = field(default_factory=torch.get_rng_state)
+    generator: torch.Generator = field(default_factory=lambda: _generator(torch.get_rng_state()))
     cuda_rng: tuple | None = None  # (device, state) where the networks are on a GPU
 
     @property
@@ -55,16 +54,27 @@ class Member:
         """The ``nn.Module`` inside the TorchRL actor: observation tensors → ``(μ, σ)``."""
         return self.actor.module[0].module
 
+    @property
+    def rng(self) -> torch.Tensor:
+        """The state of the member's own CPU generator (what its checkpoint keeps)."""
+        return self.generator.get_state()
+
+    @rng.setter
+    def rng(self, state: torch.Tensor) -> None:
+        self.generator.set_state(state)
+
     @contextmanager
     def stream(self):
-        """Draw from this member's own generator state (and its GPU generator's)."""
-        torch.set_rng_state(self.rng)
+        """Code that draws from torch's global generators (a spec's ``rand``) draws from this
+        member's own (and its GPU generator's) inside this block. Draws that take a generator
+        take :attr:`generator` itself: the same stream."""
+        torch.set_rng_state(self.generator.get_state())
         if self.cuda_rng is not None:
             torch.cuda.set_rng_state(self.cuda_rng[1], self.cuda_rng[0])
         try:
             yield
         finally:
-            self.rng = torch.get_rng_state()
+            self.generator.set_state(torch.get_rng_state())
             if self.cuda_rng is not None:
                 self.cuda_rng = (self.cuda_rng[0], torch.cuda.get_rng_state(self.cuda_rng[0]))
 
@@ -79,14 +89,17 @@ class Member:
                 {"episode/return": ret.item(), "episode/length": int(length)}, self.progress.frames
             )
 
+    def seed_evaluation(self) -> None:
+        """Seed the eval env by the frame count: a resumed run evaluates the same episodes."""
+        self.eval_env.set_seed(self.config["seed"] + EVAL_SEED_OFFSET + self.progress.frames)
+
     @torch.no_grad()
-    def evaluate(self) -> dict:
-        """``eval_episodes`` episodes of the deterministic policy ``tanh(μ(s))`` on episodes seeded
-        by the frame count (a resumed run evaluates the same ones); ``on_eval`` callbacks get
-        ``(frames, visited states, actor, entity graph, log)``; what they return joins the entry."""
+    def record_evaluation(self, states: TensorDictBase) -> dict:
+        """Log and keep the evaluation whose visited states are ``states`` (``eval_episodes``
+        episodes of the deterministic policy ``tanh(μ(s))`` from :meth:`seed_evaluation`,
+        concatenated); ``on_eval`` callbacks get ``(frames, states, actor, entity graph, log)``
+        and what they return joins the entry."""
         frames, episodes = self.progress.frames, self.config["budget"]["eval_episodes"]
-        self.eval_env.set_seed(self.config["seed"] + EVAL_SEED_OFFSET + frames)
-        states = rollout_states(self.eval_env, self.actor, episodes)
         done = states["next", "done"].squeeze(-1)
         metrics = {
             "return": states["next", "episode_reward"][done].mean().item(),
@@ -146,6 +159,12 @@ class Member:
                 )
             self.writer = None
         write_result(self.run_dir, self.result)
+
+
+def _generator(state: torch.Tensor) -> torch.Generator:
+    generator = torch.Generator()
+    generator.set_state(state)
+    return generator
 
 
 def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval: list) -> Member:
