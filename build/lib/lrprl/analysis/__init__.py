@@ -1,1 +1,0 @@
-"""Collecting runs, statistics and figures."""

@@ -1,1 +1,0 @@
-kind: standard   # no ablation: the paper's standard agent

@@ -1,2 +1,0 @@
-kind: mlp
-mlp_hidden: [256, 256]
