@@ -166,6 +166,8 @@ lint: $(STAMP)
 	$(PY) -m ruff format --check lrprl tests bench
 
 bench: $(STAMP)
+	$(PY) bench/train_speed.py --json bench/results/train_speed.json
+	$(PY) bench/train_speed.py --profile
 	$(PY) bench/train_throughput.py
 	$(PY) bench/lrp_throughput.py
 	$(PY) bench/ensemble_throughput.py --sizes 1 8 32 --nets mlp64 mlp --updates 10 --repeats 3
