@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrprl.analysis import adaptation, adaptation_report, stats
+from lrprl.analysis import adaptation, adaptation_report, faithfulness_report, stats
 from lrprl.analysis.collect import collect, write_csv
 from lrprl.analysis.figures import evaluation_figure
 from lrprl.analysis.sections import CORRECTION_NAMES, explanation_section, group_section
@@ -122,8 +122,10 @@ def report(
     method: str = "welch",
     correction: str = "holm",
     alpha: float = stats.ALPHA,
+    faithfulness_path=None,
 ) -> dict:
-    """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``."""
+    """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``; with
+    ``faithfulness_path`` (an lrprl-faithfulness ``faithfulness.json``) also its test-time section."""
     if correction not in stats.CORRECTIONS:
         raise ValueError(f"unknown correction {correction!r}; valid: {', '.join(stats.CORRECTIONS)}")
     if not 0 < alpha < 1:
@@ -140,6 +142,7 @@ def report(
             f"{first.get('error') or first['status']})"
         )
     relevance = _read_relevance(relevance_path, {r.get("env") for r in rows}) if relevance_path else None
+    test_time = _read_faithfulness(faithfulness_path) if faithfulness_path else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # only once the inputs are good
     write_csv(rows, out / "runs.csv")
@@ -169,6 +172,10 @@ def report(
             group, relevance, env, net, out, method, correction, alpha
         )
         md += section
+    if test_time is not None:
+        title = f"{test_time['env']} {test_time['net'].upper()}"
+        md += faithfulness_report.section(test_time, faithfulness_report.figures(test_time, out, title))
+        full["test_time_faithfulness"] = test_time
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full
@@ -228,3 +235,16 @@ def _read_relevance(path, envs: set) -> dict:
             f"relevance={path} explains {env}, but the sweeps hold {', '.join(sorted(map(str, envs)))}"
         )
     return relevance
+
+
+def _read_faithfulness(path) -> dict:
+    """An lrprl-faithfulness ``faithfulness.json``, without its per-agent detail."""
+    try:
+        summary = json.loads(Path(path).read_text())
+        summary["references"], summary["entities"]  # noqa: B018 (the keys the section reads)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(
+            f"faithfulness={path}: not an lrprl-faithfulness faithfulness.json ({type(e).__name__}: {e})"
+        ) from None
+    summary.pop("per_run", None)
+    return summary

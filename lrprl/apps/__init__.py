@@ -1,4 +1,4 @@
-"""Command-line apps: lrprl-train, lrprl-explain, lrprl-report (Hydra) and lrprl-inspect."""
+"""Command-line apps: lrprl-train, lrprl-explain, lrprl-faithfulness, lrprl-report, lrprl-video (Hydra) and lrprl-inspect."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from pathlib import Path
 
 
 def register() -> None:
-    """Register the apps' schemas (``train_schema``, ``explain_schema``, ``report_schema``,
-    ``video_schema``) and the ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
+    """Register the apps' schemas (``train_schema``, ``explain_schema``, ``faithfulness_schema``,
+    ``report_schema``, ``video_schema``) and the ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
     from hydra.core.config_store import ConfigStore
 
-    from lrprl.apps.schemas import ExplainConfig, ReportConfig, VideoConfig
+    from lrprl.apps.schemas import ExplainConfig, FaithfulnessConfig, ReportConfig, VideoConfig
     from lrprl.config import TrainConfig
     from lrprl.resolvers import register_resolvers
 
@@ -20,6 +20,7 @@ def register() -> None:
     for name, node in (
         ("train", TrainConfig),
         ("explain", ExplainConfig),
+        ("faithfulness", FaithfulnessConfig),
         ("report", ReportConfig),
         ("video", VideoConfig),
     ):

@@ -21,8 +21,19 @@ def main(cfg) -> None:
     from lrprl.analysis.report import report
 
     with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):
-        full = report(list(cfg.sweeps), out, cfg.relevance, cfg.test.name, cfg.correction.name, cfg.alpha)
+        full = report(
+            list(cfg.sweeps),
+            out,
+            cfg.relevance,
+            cfg.test.name,
+            cfg.correction.name,
+            cfg.alpha,
+            cfg.faithfulness,
+        )
     for tag, section in full.items():
+        if tag == "test_time_faithfulness":
+            print(f"test-time faithfulness: {len(section['agents'])} agent(s), section in report.md")
+            continue
         if tag.endswith("_adaptation"):
             _print_adaptation(tag, section)
             continue

@@ -1,5 +1,6 @@
-"""The schemas of the analysis apps (``lrprl-explain``, ``lrprl-report``, ``lrprl-video``),
-mirrored by ``conf/explain.yaml``, ``conf/report.yaml`` and ``conf/video.yaml``; the training
+"""The schemas of the analysis apps (``lrprl-explain``, ``lrprl-faithfulness``, ``lrprl-report``,
+``lrprl-video``), mirrored by ``conf/explain.yaml``, ``conf/faithfulness.yaml``, ``conf/report.yaml``
+and ``conf/video.yaml``; the training
 schema is :mod:`lrprl.config`'s."""
 
 from __future__ import annotations
@@ -21,6 +22,49 @@ class ExplainConfig:
     log_to_runs: bool = True  # add the result to each run's run.mcap (/relevance)
     training: bool = True  # also plot importance over training from /relevance logged while training
     torch_threads: int = 0
+
+
+class Method(Enum):
+    """The attribution methods of :mod:`lrprl.attribution` (its ``METHODS``, in that order)."""
+
+    lrp_epsilon = "lrp_epsilon"
+    lrp_alphabeta = "lrp_alphabeta"
+    lrp_zplus = "lrp_zplus"
+    lrp_reference = "lrp_reference"
+    gradient_x_input = "gradient_x_input"
+    saliency = "saliency"
+    integrated_gradients = "integrated_gradients"
+    deeplift = "deeplift"
+    shapley_sampling = "shapley_sampling"
+
+
+class Reference(Enum):
+    zero = "zero"  # what LRP-0 measures against
+    mean = "mean"  # the entity's mean over the agent's own visited states
+
+
+@dataclass
+class FaithfulnessConfig:
+    runs: list[str] = field(default_factory=list)  # trained run directories and/or sweep directories
+    episodes: int = 20  # paired episodes per condition and agent
+    references: list[Reference] = field(default_factory=lambda: list(Reference))
+    methods: list[Method] = field(default_factory=lambda: list(Method))
+    random_orders: int = 10  # random deletion orders per agent and reference
+    max_states: int = 500  # states each method explains (an even subsample of the agent's episodes)
+    pool: int = 64  # envs stepped together
+    out: str | None = None  # default: <the first run or sweep>/faithfulness
+    torch_threads: int = 0
+
+
+def faithfulness_dir(out, runs) -> str:
+    """Where lrprl-faithfulness writes: ``out``, else ``<first run or sweep>/faithfulness``."""
+    if out:
+        return str(out)
+    if runs:
+        return f"{runs[0]}/faithfulness"
+    raise ValueError(
+        "lrprl-faithfulness needs runs=[DIR,...]; usage: lrprl-faithfulness runs=[DIR,...] (run or sweep directories) [episodes=20] [out=DIR]"
+    )
 
 
 @dataclass
@@ -53,6 +97,7 @@ class ReportConfig:
     test: Test = Test.welch
     correction: Correction = Correction.holm  # of each family of p-values
     alpha: float = 0.05  # significance level of the adjusted p-values and of the seeds-needed figure
+    faithfulness: str | None = None  # an lrprl-faithfulness faithfulness.json: its section in report.md
     out: str | None = None
 
 

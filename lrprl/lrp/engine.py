@@ -19,6 +19,14 @@ GN policy (reverse of :class:`~lrprl.nets.gn.GraphNetwork`)::
 
 MLP policy: the Linear layers in reverse, relevance seeded on the ``loc`` half of the output.
 
+Reference-aware relevance (``reference=`` a state x̄): the ε-rule applied to *differences* from
+the reference's own pass, ``z_ij = (x_i − x̄_i) w_ij`` over ``z_j − z̄_j`` (the bias cancels), the
+mean aggregations likewise, seeded at ``μ(x) − μ(x̄)``; the ReLUs still pass relevance unchanged.
+This is DeepLIFT's rescale rule (Shrikumar et al. 2017; Ancona et al. 2018 on its equivalence to
+ε-LRP with a baseline), so an input's relevance is its share of the output's change from x̄, not
+from the zero input, and ``Σ_inputs R_i = μ_i(x) − μ_i(x̄)`` up to the ε share (tested against
+captum's DeepLift).
+
 Input relevance is then summed per entity: an edge's features (and its padding, which gets
 none: ``x = 0``, and ``bias="spread"`` skips it) belong to that link's entity, the globals to the goal; for the MLP each
 observation dim belongs to its entity.
@@ -49,7 +57,7 @@ class Explanation:
     ``inputs``: the relevance of each network input (``edges``/``nodes``/``globals`` or
     ``observation``), ``[h, *B, ...]``; ``entities`` ``[*B, h, C]`` summed per entity (columns in
     ``entity_names`` order); ``output`` ``[*B, h]`` the explained values (μ_i, or tanh μ_i with
-    ``seed_at="action"``); ``absorbed``
+    ``seed_at="action"``; with a reference, their change from it); ``absorbed``
     ``[*B, h]`` the relevance the biases (and ε) took.
     """
 
@@ -103,10 +111,16 @@ class LRP:
         track_absorbed: bool = True,
         chunk_size: int = 64,
         seed_at: str = "mean",
+        reference: TensorDictBase | None = None,
     ):
         if seed_at not in SEED_AT:
             raise ValueError(f"unknown seed_at {seed_at!r}; valid: {', '.join(SEED_AT)}")
         self.actor, self.graph, self.rule, self.seed_at = actor, graph, rule or Epsilon(), seed_at
+        if reference is not None and not isinstance(self.rule, Epsilon):
+            raise ValueError(
+                f"a reference-aware relevance uses the ε-rule on differences (DeepLIFT's rescale rule), not {type(self.rule).__name__}"
+            )
+        self.reference = reference  # one state (batch []) with the actor's input keys, or None
         self.policy = policy_module(actor)
         self.bias = getattr(self.rule, "bias", "absorb")
         self.masks = _real_inputs(self.policy, graph) if isinstance(self.policy, GNPolicy) else {}
@@ -146,6 +160,11 @@ class LRP:
         with Recorder(policy) as rec:
             loc, _ = policy(*inputs)
         explained = loc if self.seed_at == "mean" else torch.tanh(loc)
+        if self.reference is not None:  # from here on every recorded tensor is a difference from x̄
+            with Recorder(policy) as at_reference:
+                loc_ref, _ = policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in keys.values()])
+            explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
+            rec = _Difference(rec, at_reference)
         relevance = seed_relevance(explained)
         absorbed = (
             torch.zeros(relevance.shape[:-1], dtype=loc.dtype, device=loc.device) if self.track else None
@@ -172,7 +191,7 @@ class LRP:
         r, a = self.rule.linear(
             x,
             layer.weight,
-            layer.bias,
+            None if self.reference is not None else layer.bias,  # z − z̄: the bias cancels
             relevance,
             z=z,
             track=self.track,
@@ -250,6 +269,14 @@ class LRP:
             else:
                 columns.append(per_edge[..., g.edge_entities.index(e)])
         return torch.stack(columns, -1)
+
+
+class _Difference:
+    """What a :class:`Recorder` holds, as differences from the reference's pass (``x − x̄``)."""
+
+    def __init__(self, rec: Recorder, ref: Recorder):
+        self.inputs = {k: v - ref.inputs[k] for k, v in rec.inputs.items()}
+        self.outputs = {k: v - ref.outputs[k] for k, v in rec.outputs.items()}
 
 
 def _real_inputs(policy: GNPolicy, graph: EntityGraph) -> dict[str, torch.Tensor]:
