@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -67,6 +67,11 @@ AGENTS ?= docs/results/fetch_reach_recipe/gn
 explain-agents: $(STAMP)
 	$(EXPLAIN) runs=[$(AGENTS)] episodes=20 log_to_runs=false training=false out=multirun/explain_agents
 
+# Test-time faithfulness of the committed GN agents (lrprl-faithfulness: every entity replaced by
+# a zero / mean reference, paired episodes, deletion curves, 9 attribution methods): ~15 min
+faithfulness-agents: $(STAMP)
+	$(VENV)/bin/lrprl-faithfulness runs=[$(AGENTS)] out=multirun/faithfulness_agents
+
 # the unit tests only (no training): under a minute on 2 cores
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m fast
@@ -102,10 +107,12 @@ study-fetch-reach-explain: $(STAMP)   # 3 GN 64/32 seeds x 45k frames, their wei
 study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 5 MLP 64-64 seeds x 45k frames in 3 packed ensembles
 	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation $(LAUNCH)
 	bash $(RECIPE)/publish.sh evaluate
-study-fetch-reach-report: $(STAMP)    # the report of the committed runs and relevance (seconds)
+study-fetch-reach-faithfulness: $(STAMP)  # test-time faithfulness of the committed GN and MLP agents (~40 min)
+	bash $(RECIPE)/publish.sh faithfulness
+study-fetch-reach-report: $(STAMP)    # the report of the committed runs, relevance and faithfulness (seconds)
 	bash $(RECIPE)/publish.sh report
 	@echo "Report: $(RECIPE)/report/report.md"
-study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-report
+study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report
 
 # The first FetchReach study at laptop scale (#12, docs/results/fetch_reach_laptop/: agents that
 # do not yet reach): about 2 hours on 2 cores.

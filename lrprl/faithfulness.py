@@ -19,7 +19,8 @@ deleted). For one agent and its own unperturbed episodes — the states its expl
   needs sooner. Against random orders (their AOPC's mean and spread). The same on the agent's own
   states with the action's change as the output (``|Δa|_k``, its AOPC ``1/(C+1) Σ_k |Δa|_k``): no
   rollout, so no closed loop in which a combination of replaced entities can undo another.
-* **Agreement.** Spearman's ρ between each method's entity importance and the measured drop.
+The statistics of these measurements — how well each method's importance predicts them —
+are :mod:`lrprl.analysis.faithfulness_report`'s.
 
 Each method's importance comes from :mod:`lrprl.attribution` on the same states, scored two
 ways: ``signed`` (the paper's ``|mean_i mean_t R_ic|``, :func:`lrprl.lrp.entity_importance`)
@@ -36,7 +37,7 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from lrprl.analysis.stats import mean_ci, rank_correlation
+from lrprl.analysis.stats import mean_ci
 from lrprl.attribution import METHODS, FlatPolicy, attribute
 from lrprl.envs import env_kwargs, make_env
 from lrprl.envs.entities import EntityGraph
@@ -197,20 +198,11 @@ def agent_faithfulness(
         every = list(orders.values()) + randoms
         curves = _deletion_curves(episodes_, graph, value, seeds, base[0], every)
         action_curves = _action_deletion_curves(episodes_, graph, explained, value, every)
-        measured = {"return_drop": [d["drop"] for d in drops], "action_change": action_change["norm"]}
         out["references"][ref] = {
             "value": value.tolist(),
             "single": dict(zip(entities, drops)),
             "action_change": action_change,
             "importance": scores,
-            "agreement": {
-                key: {
-                    f"{m}/{s}": rank_correlation(v[s], measured[key], n_resamples=500)
-                    for m, v in scores.items()
-                    for s in SCORES
-                }
-                for key in measured
-            },  # fmt: skip
             "deletion": {
                 "orders": {k: [entities[c] for c in o] for k, o in orders.items()},
                 "curves": {k: c for k, c in zip(orders, curves)},
@@ -281,9 +273,6 @@ def faithfulness(
 ) -> dict:
     """Every done run under ``runs``, each agent in float64: ``faithfulness.json`` (the summary
     and each agent's own results), ``faithfulness.md`` (the report section) and the figures in ``out``."""
-    from pathlib import Path
-
-    from lrprl.analysis import faithfulness_report
     from lrprl.explain import load_policy
     from lrprl.run import find_runs, read_result
 
@@ -307,10 +296,20 @@ def faithfulness(
                             "env": config["env"]["name"], "net": config["net"]["kind"]})  # fmt: skip
     if not per_run:
         raise ValueError(f"no done run under {list(map(str, runs))}: {skipped}")
+    settings = {"episodes": episodes, "methods": list(methods), "references": list(references),
+                "random_orders": random_orders, "max_states": max_states}  # fmt: skip
+    return write(out, per_run, skipped, settings)
+
+
+def write(out, per_run: list[dict], skipped: list[dict], settings: dict) -> dict:
+    """The statistics of the agents' measurements (``per_run``) and the outputs in ``out``; also
+    what regenerates them from a ``faithfulness.json``'s ``per_run`` (its measurements) alone."""
+    from pathlib import Path
+
+    from lrprl.analysis import faithfulness_report
+
     summary = faithfulness_report.summarise(per_run)
-    summary |= {"env": per_run[0]["env"], "net": per_run[0]["net"], "skipped": skipped,
-                "settings": {"episodes": episodes, "methods": list(methods), "references": list(references),
-                             "random_orders": random_orders, "max_states": max_states}}  # fmt: skip
+    summary |= {"env": per_run[0]["env"], "net": per_run[0]["net"], "skipped": skipped, "settings": settings}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     title = f"{summary['env']} {summary['net'].upper()}"

@@ -16,12 +16,13 @@ from torch import nn
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
 from lrprl.envs import env_kwargs, make_env
 from lrprl.explain import load_policy
-from lrprl.faithfulness import PairedEpisodes, agent_faithfulness, aopc
+from lrprl.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
 from lrprl.lrp.algorithm import rollout_states
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = {net: ROOT / f"docs/results/fetch_reach_recipe/{net}/seed0" for net in ("gn", "mlp")}
 BIN = os.path.dirname(sys.executable)
+COMMITTED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_faithfulness/faithfulness.json"))
 SMALL = dict(episodes=2, methods=("lrp_epsilon", "saliency"), random_orders=2, max_states=40, pool=8)
 
 
@@ -121,20 +122,50 @@ def test_the_command_line_and_the_reports_section(tmp_path):
     assert "1 agent(s) of fetch_reach (gn)" in proc.stdout
     summary = json.loads((out / "faithfulness.json").read_text())
     assert set(summary["references"]) == {"mean"} and len(summary["per_run"]) == 1
+    methods = summary["references"]["mean"]["methods"]
+    assert set(methods) == {
+        f"{m}/{s}" for m in ("lrp_epsilon", "lrp_reference") for s in ("signed", "magnitude")
+    }
+    assert all(0 <= m["gap"]["gap"] <= 1 and -1 <= m["rank"]["spearman"] <= 1 for m in methods.values())
     md = (out / "faithfulness.md").read_text()
     assert "| goal |" in md and "| lrp_reference/magnitude |" in md
     assert (out / "faithfulness_mean.png").is_file() and (out / "sensitivity_mean.png").is_file()
     sweeps = ROOT / "docs/results/fetch_reach_recipe/runs"
-    report = [f"{BIN}/lrprl-report", f"sweeps=[{sweeps}]", f"faithfulness={out / 'faithfulness.json'}"]
+    relevance = ROOT / "docs/results/fetch_reach_recipe/gn_explained/relevance.json"
+    report = [
+        f"{BIN}/lrprl-report",
+        f"sweeps=[{sweeps}]",
+        f"relevance={relevance}",
+        f"faithfulness=[{out / 'faithfulness.json'}]",
+    ]
     proc = subprocess.run(
         [*report, f"out={tmp_path / 'report'}"], capture_output=True, text=True, timeout=600
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = (tmp_path / "report" / "report.md").read_text()
-    assert "## Test-time faithfulness" in text and (tmp_path / "report" / "faithfulness_mean.png").is_file()
+    assert "## Test-time faithfulness: what the trained agents use (fetch_reach, GN agents)" in text
+    assert "Retraining faithfulness per entity (occlusion) — *what the task needs*" in text
+    assert (tmp_path / "report" / "faithfulness_fetch_reach_gn_mean.png").is_file()
     (tmp_path / "bad.json").write_text('{"env": "fetch_reach"')
-    proc = subprocess.run([*report[:2], f"faithfulness={tmp_path / 'bad.json'}", f"out={tmp_path / 'refused'}"],
+    proc = subprocess.run([*report[:3], f"faithfulness=[{tmp_path / 'bad.json'}]", f"out={tmp_path / 'refused'}"],
                           capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 1 and proc.stderr.strip().count("\n") == 0
     assert "not an lrprl-faithfulness faithfulness.json" in proc.stderr
     assert not (tmp_path / "refused").exists()
+
+
+@pytest.mark.parametrize("committed", COMMITTED, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_a_committed_faithfulness_is_what_its_measurements_give(committed, tmp_path, monkeypatch):
+    """The committed tables, figures' inputs and statistics are regenerated from the committed
+    per-agent measurements (the report reads them; measuring again takes ~40 min); they measured
+    the committed agents of the study, every one of them."""
+    saved = json.loads((committed / "faithfulness.json").read_text())
+    monkeypatch.chdir(ROOT)
+    write(tmp_path, saved["per_run"], saved["skipped"], saved["settings"])
+    for name in ("faithfulness.md", "faithfulness.json"):
+        assert (tmp_path / name).read_text() == (committed / name).read_text(), name
+    agents = committed.parent / committed.name.removesuffix("_faithfulness")
+    assert sorted(r["run_dir"] for r in saved["per_run"]) == sorted(
+        str(p.parent.relative_to(ROOT)) for p in agents.glob("seed*/actor.pt")
+    )
+    assert saved["settings"]["episodes"] >= 20 and set(saved["settings"]["references"]) == {"zero", "mean"}

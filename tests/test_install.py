@@ -34,4 +34,8 @@ def test_the_wheel_installs_and_its_apps_run_from_anywhere(tmp_path):
     assert (work / "run" / "actor.pt").is_file()
     run([str(bin_ / "lrprl-explain"), "runs=[run]", "episodes=1", "out=explained"], cwd=work, env=env)
     assert (work / "explained" / "relevance.json").is_file()
+    faith = ["runs=[run]", "episodes=2", "methods=[lrp_epsilon,saliency]", "references=[zero]", "random_orders=1",
+             "max_states=10", "pool=2", "out=faith"]  # fmt: skip
+    run([str(bin_ / "lrprl-faithfulness"), *faith], cwd=work, env=env)  # captum, its conf, from the wheel
+    assert (work / "faith" / "faithfulness.md").is_file()
     run([str(bin_ / "lrprl-inspect"), "run/run.mcap"], cwd=work, env=env)

@@ -114,3 +114,25 @@ def test_the_permutation_p_of_spearman_is_the_exact_one():
     perms = [sps.spearmanr(x, list(p)).statistic for p in itertools.permutations(y)]
     exact = np.mean([abs(r) >= abs(rho) - 1e-12 for r in perms])
     assert stats.rank_correlation(x, y)["spearman_permutation_p"] == pytest.approx(exact, abs=1e-9)
+
+
+def test_magnitude_gap_by_hand_and_its_exact_permutation_p():
+    """Normalised importance against the drop normalised by its largest (negative drops count 0);
+    the one-sided p is the share of all 4! pairings whose gap is as small, enumerated here."""
+    import itertools
+
+    imp, drop = [1.0, 0.5, 0.25, 0.0], [4.0, 1.0, 2.0, -1.0]
+    out = stats.magnitude_gap(imp, drop, n_resamples=500)
+    y = np.array([1.0, 0.25, 0.5, 0.0])
+    assert out["gap"] == pytest.approx(np.abs(np.array(imp) - y).mean())
+    gaps = [np.abs(np.array(imp) - y[list(p)]).mean() for p in itertools.permutations(range(4))]
+    assert out["permutation_p"] == pytest.approx(np.mean(np.array(gaps) <= out["gap"] + 1e-12))
+    assert out["ci_low"] <= out["gap"] <= out["ci_high"]
+    assert stats.magnitude_gap(imp, drop, n_resamples=500) == out  # seeded
+    assert math.isnan(stats.magnitude_gap([1, 0], [-1, -2])["gap"])  # no drop to normalise by
+
+
+def test_order_p_counts_the_random_orders_as_good():
+    assert stats.order_p(3.0, [1, 2, 3, 4]) == pytest.approx(3 / 5)
+    assert stats.order_p(9.0, [1, 2]) == pytest.approx(1 / 3)
+    assert math.isnan(stats.order_p(1.0, []))

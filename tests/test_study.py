@@ -19,9 +19,10 @@ from lrprl.sweep import job_overrides
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths
 RECIPE = Path("docs/results/fetch_reach_recipe")
-STUDIES = {  # study: (runs, relevance, report folder), as its make target / publish.sh writes them
-    "laptop": (STUDY / "runs", STUDY / "relevance.json", STUDY),
-    "converged": (RECIPE / "runs", RECIPE / "gn_explained" / "relevance.json", RECIPE / "report"),
+FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
+STUDIES = {  # study: (runs, relevance, test-time faithfulness, report folder), as publish.sh writes them
+    "laptop": (STUDY / "runs", STUDY / "relevance.json", [], STUDY),
+    "converged": (RECIPE / "runs", RECIPE / "gn_explained" / "relevance.json", FAITH, RECIPE / "report"),
 }
 
 
@@ -59,9 +60,9 @@ def test_the_converged_explanation_phase_is_the_committed_agents_config():
 
 @pytest.mark.parametrize("study", list(STUDIES))
 def test_the_committed_report_is_what_lrprl_report_makes_of_the_committed_runs(study, tmp_path, monkeypatch):
-    runs, relevance, folder = STUDIES[study]
+    runs, relevance, faithfulness, folder = STUDIES[study]
     monkeypatch.chdir(ROOT)
-    report([runs], tmp_path, relevance)
+    report([runs], tmp_path, relevance, faithfulness_paths=faithfulness)
     for name in ("runs.csv", "report.md"):
         assert (tmp_path / name).read_text() == (folder / name).read_text(), name
     assert {p.name for p in tmp_path.glob("*.png")} <= {p.name for p in folder.glob("*.png")}

@@ -122,10 +122,10 @@ def report(
     method: str = "welch",
     correction: str = "holm",
     alpha: float = stats.ALPHA,
-    faithfulness_path=None,
+    faithfulness_paths=(),
 ) -> dict:
     """Write runs.csv, report.json, report.md and the figures for ``sweeps`` into ``out``; with
-    ``faithfulness_path`` (an lrprl-faithfulness ``faithfulness.json``) also its test-time section."""
+    ``faithfulness_paths`` (lrprl-faithfulness ``faithfulness.json`` files) their test-time sections."""
     if correction not in stats.CORRECTIONS:
         raise ValueError(f"unknown correction {correction!r}; valid: {', '.join(stats.CORRECTIONS)}")
     if not 0 < alpha < 1:
@@ -142,7 +142,7 @@ def report(
             f"{first.get('error') or first['status']})"
         )
     relevance = _read_relevance(relevance_path, {r.get("env") for r in rows}) if relevance_path else None
-    test_time = _read_faithfulness(faithfulness_path) if faithfulness_path else None
+    test_time = [_read_faithfulness(p) for p in faithfulness_paths]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # only once the inputs are good
     write_csv(rows, out / "runs.csv")
@@ -172,10 +172,11 @@ def report(
             group, relevance, env, net, out, method, correction, alpha
         )
         md += section
-    if test_time is not None:
-        title = f"{test_time['env']} {test_time['net'].upper()}"
-        md += faithfulness_report.section(test_time, faithfulness_report.figures(test_time, out, title))
-        full["test_time_faithfulness"] = test_time
+    for summary in test_time:  # figures named per env and net: two sections do not overwrite each other
+        tag = f"{env_folder(summary['env'])}_{summary['net']}"
+        names = faithfulness_report.figures(summary, out, f"{summary['env']} {summary['net'].upper()}", tag)
+        md += faithfulness_report.section(summary, names)
+        full[f"test_time_faithfulness_{tag}"] = summary
     (out / "report.md").write_text("\n".join(md))
     (out / "report.json").write_text(json.dumps(full, indent=2, default=str))
     return full

@@ -100,7 +100,9 @@ def group_section(env, net, summary: dict, faith: dict, figure: Path) -> list[st
     for kind, f in faith.items():
         what = f"{KINDS[kind].target} ({KINDS[kind].label})"  # e.g. "joint (blocking)"
         md += [
-            f"Faithfulness per {what}: Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
+            f"Retraining faithfulness per {what} — *what the task needs*: the explanation's importance against "
+            f"the drop of agents retrained with that {KINDS[kind].label} (the test-time section, where present, "
+            f"asks what the explained agents use): Spearman ρ = {_fmt(f['spearman'])} (95 % bootstrap CI "
             f"[{_fmt(f['ci_low'])}, {_fmt(f['ci_high'])}], permutation p = {_fmt(f['spearman_permutation_p'])}, "
             f"n = {f['n']}), Kendall τ = {_fmt(f['kendall'])}.",
             "",

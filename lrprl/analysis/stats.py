@@ -17,13 +17,14 @@
   difference with 80 % power (:func:`seeds_needed`, noncentral t);
 * faithfulness: Spearman's ρ (and Kendall's τ) between LRP importance and performance drop over
   the ablated entities/joints, with a paired percentile-bootstrap confidence interval and a
-  permutation p-value (exact where the pairings can be enumerated).
+  permutation p-value (exact where the pairings can be enumerated); magnitude faithfulness, the
+  mean gap between the normalised importance and the normalised drop (:func:`magnitude_gap`),
+  and an order's AOPC among random orders' (:func:`order_p`).
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -202,16 +203,53 @@ def rank_correlation(importance, drop, n_resamples: int = 2000, seed: int = 0, l
     return out
 
 
+def magnitude_gap(importance, drop, n_resamples: int = 2000, seed: int = 0, level: float = 0.95) -> dict:
+    """Magnitude faithfulness: ``mean_c |I_c − D_c|`` between a max-normalised importance and the
+    drop normalised by its largest value (drops below 0, improvements, count as 0), with a paired
+    percentile-bootstrap CI over the items and a one-sided permutation p (the share of pairings
+    of importances with drops whose gap is as small); ``n_resamples=0``: the gap alone."""
+    x = np.asarray(importance, float)
+    y = np.clip(np.asarray(drop, float), 0, None)
+    out = {
+        "n": int(x.size),
+        "gap": math.nan,
+        "ci_low": math.nan,
+        "ci_high": math.nan,
+        "permutation_p": math.nan,
+    }
+    if x.size < 2 or y.max() <= 0 or x.max() <= 0:
+        return out
+    x, y = x / x.max(), y / y.max()
+    out["gap"] = float(np.abs(x - y).mean())
+    if not n_resamples:  # the point value only
+        return out
+    rng = np.random.default_rng(seed)
+    boot = stats.bootstrap((x, y), lambda a, b, axis=-1: np.abs(a - b).mean(axis), paired=True, vectorized=True,
+                           n_resamples=n_resamples, confidence_level=level, method="percentile", random_state=rng)  # fmt: skip
+    out["ci_low"], out["ci_high"] = float(boot.confidence_interval.low), float(boot.confidence_interval.high)
+    perm = stats.permutation_test((y,), lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis),
+                                  permutation_type="pairings", vectorized=True, n_resamples=50_000,
+                                  alternative="less", random_state=rng)  # fmt: skip
+    out["permutation_p"] = float(perm.pvalue)
+    return out
+
+
+def order_p(value: float, random_values) -> float:
+    """One-sided permutation p of an order's statistic (an AOPC) among random orders':
+    ``(1 + #{random ≥ value}) / (1 + R)``."""
+    r = np.asarray(random_values, float)
+    return float((1 + np.sum(r >= value)) / (1 + r.size)) if r.size else math.nan
+
+
 def _spearman_ci(x, y, n_resamples: int, seed: int, level: float) -> tuple[float, float]:
-    """Paired percentile-bootstrap CI of Spearman's ρ."""
+    """Paired percentile-bootstrap CI of Spearman's ρ (a resample that repeats one pair has no ρ:
+    it counts as 0)."""
 
-    def statistic(a, b):
-        with warnings.catch_warnings():  # a resample may repeat one pair: ρ undefined, count as 0
-            warnings.simplefilter("ignore")
-            r = stats.spearmanr(a, b).statistic
-        return 0.0 if np.isnan(r) else r
+    def statistic(a, b, axis=-1):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.nan_to_num(_spearman(a, b, axis), nan=0.0)
 
-    boot = stats.bootstrap((x, y), statistic, paired=True, vectorized=False, n_resamples=n_resamples,
+    boot = stats.bootstrap((x, y), statistic, paired=True, vectorized=True, n_resamples=n_resamples,
                            confidence_level=level, method="percentile", random_state=np.random.default_rng(seed))  # fmt: skip
     return float(boot.confidence_interval.low), float(boot.confidence_interval.high)
 

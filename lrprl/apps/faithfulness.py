@@ -52,10 +52,9 @@ def main(cfg) -> None:
         print(f"  {ref} reference: return drop per entity (mean over agents)")
         for e, row in s["single"].items():
             print(f"    {e:<14} {row['mean']:8.2f}")
-        best = max(s["methods"].items(), key=lambda kv: kv[1]["rho_return"]["mean"])
-        print(
-            f"    best agreement with the drop: {best[0]} (mean Spearman rho {best[1]['rho_return']['mean']:.2f})"
-        )
+        print("    method / score: Spearman rho with the drop (seed means), magnitude gap")
+        for key, m in s["methods"].items():
+            print(f"    {key:<32} {m['rank']['spearman']:6.2f} {m['gap']['gap']:6.2f}")
     print(f"-> {out}/faithfulness.md, faithfulness.json, faithfulness_*.png, sensitivity_*.png")
 
 

@@ -31,8 +31,8 @@ def main(cfg) -> None:
             cfg.faithfulness,
         )
     for tag, section in full.items():
-        if tag == "test_time_faithfulness":
-            print(f"test-time faithfulness: {len(section['agents'])} agent(s), section in report.md")
+        if tag.startswith("test_time_faithfulness"):
+            print(f"{tag}: {len(section['agents'])} agent(s), section in report.md")
             continue
         if tag.endswith("_adaptation"):
             _print_adaptation(tag, section)

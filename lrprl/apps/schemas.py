@@ -97,7 +97,9 @@ class ReportConfig:
     test: Test = Test.welch
     correction: Correction = Correction.holm  # of each family of p-values
     alpha: float = 0.05  # significance level of the adjusted p-values and of the seeds-needed figure
-    faithfulness: str | None = None  # an lrprl-faithfulness faithfulness.json: its section in report.md
+    faithfulness: list[str] = field(
+        default_factory=list
+    )  # lrprl-faithfulness faithfulness.json files: their sections
     out: str | None = None
 
 

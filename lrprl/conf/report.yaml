@@ -7,7 +7,7 @@ defaults:
 
 sweeps: []
 relevance: null     # a relevance.json from lrprl-explain (importance bars and faithfulness)
-faithfulness: null  # a faithfulness.json from lrprl-faithfulness (the test-time section)
+faithfulness: []   # faithfulness.json files from lrprl-faithfulness (a test-time section each)
 test: welch         # welch (per-seed final performance) | student_curves (the authors')
 correction: holm    # of each family of p-values: holm (family-wise error) | bh (false discovery rate) | none
 alpha: 0.05         # significance level (adjusted p ≤ alpha) and the level of the seeds-needed figure

@@ -5,11 +5,13 @@
 #   explain   multirun/converged_fetch_reach_explanation -> gn/seed*/{result.json,actor.pt}, then
 #             lrprl-explain of those agents (20 episodes each, no training) -> gn_explained/
 #   evaluate  multirun/converged_fetch_reach_evaluation -> runs/ (every run's result.json)
-#   report    lrprl-report of runs/ with gn_explained/relevance.json -> report/
+#   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
+#             -> gn_faithfulness/, mlp_faithfulness/
+#   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
 set -euo pipefail
 DST=docs/results/fetch_reach_recipe
 BIN=${BIN:-.venv/bin}
-case "${1:?usage: publish.sh explain|evaluate|report}" in
+case "${1:?usage: publish.sh explain|evaluate|faithfulness|report}" in
 explain)
   SRC=multirun/converged_fetch_reach_explanation/fetch_reach/gn/standard
   for run in "$SRC"/seed*; do
@@ -26,8 +28,14 @@ evaluate)
     mkdir -p "$DST/runs/$(dirname "$f")" && cp "$SRC/$f" "$DST/runs/$f"
   done
   ;;
-report)
-  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/gn_explained/relevance.json" "out=$DST/report"
+faithfulness)
+  for net in gn mlp; do
+    "$BIN/lrprl-faithfulness" "runs=[$DST/$net]" "out=$DST/${net}_faithfulness"
+  done
   ;;
-*) echo "usage: publish.sh explain|evaluate|report" >&2; exit 2 ;;
+report)
+  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/gn_explained/relevance.json" \
+    "faithfulness=[$DST/gn_faithfulness/faithfulness.json,$DST/mlp_faithfulness/faithfulness.json]" "out=$DST/report"
+  ;;
+*) echo "usage: publish.sh explain|evaluate|faithfulness|report" >&2; exit 2 ;;
 esac
