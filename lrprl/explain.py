@@ -29,7 +29,7 @@ from lrprl.lrp.algorithm import (
 )
 from lrprl.mcap_log import read_log, rewrite_log
 from lrprl.nets.builders import build_actor
-from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, find_runs, read_result
+from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, done_runs, find_runs, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
 
@@ -150,13 +150,7 @@ def explain(
 def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
     """Algorithm 1 on every done run: ``(matrices, infos, skipped)``; skipped runs say why."""
     matrices, infos, skipped = [], [], []
-    for run_dir in find_runs(runs):
-        result = read_result(run_dir) or {}
-        if result.get("status") != "done":
-            skipped.append(
-                {"run_dir": str(run_dir), "reason": f"status {result.get('status', 'unreadable')}"}
-            )
-            continue
+    for run_dir in done_runs(runs, skipped):
         try:
             r, info = explain_run(run_dir, episodes, rule, sign, seed_at)
         except (ValueError, checkpoint.CheckpointError) as e:

@@ -273,18 +273,17 @@ def faithfulness(
 ) -> dict:
     """Every done run under ``runs``, each agent in float64: ``faithfulness.json`` (the summary
     and each agent's own results), ``faithfulness.md`` (the report section) and the figures in ``out``."""
+    from lrprl.checkpoint import CheckpointError
     from lrprl.explain import load_policy
-    from lrprl.run import find_runs, read_result
+    from lrprl.run import done_runs
 
     per_run, skipped = [], []
-    for run_dir in find_runs(runs):
-        result = read_result(run_dir) or {}
-        if result.get("status") != "done":
-            skipped.append(
-                {"run_dir": str(run_dir), "reason": f"status {result.get('status', 'unreadable')}"}
-            )
+    for run_dir in done_runs(runs, skipped):
+        try:
+            actor, config, frames = load_policy(run_dir)
+        except (ValueError, CheckpointError) as e:  # one unreadable policy does not stop the others
+            skipped.append({"run_dir": str(run_dir), "reason": str(e)})
             continue
-        actor, config, frames = load_policy(run_dir)
         r = agent_faithfulness(actor.double(), config, episodes, methods, references, random_orders, max_states, pool,
                                seed=config["seed"])  # fmt: skip
         if per_run and (r["entities"], r["actions"]) != (per_run[0]["entities"], per_run[0]["actions"]):

@@ -268,6 +268,17 @@ def source_run(config: dict) -> tuple[Path, dict]:
     return source, result
 
 
+def done_runs(paths, skipped: list):
+    """The done runs at or below ``paths`` (:func:`find_runs`), one at a time; each other run found
+    is appended to ``skipped`` with its status (an analysis of the others goes on)."""
+    for run_dir in find_runs(paths):
+        status = (read_result(run_dir) or {}).get("status", "unreadable")
+        if status != "done":
+            skipped.append({"run_dir": str(run_dir), "reason": f"status {status}"})
+            continue
+        yield run_dir
+
+
 def find_runs(paths) -> list[Path]:
     """Run directories (holding ``result.json``) at or below each path, sorted."""
     found = set()

@@ -101,7 +101,7 @@ def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
     sweep = tmp_path / "sweep"
     cmd = [
         f"{BIN}/lrprl-train", "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
-        "env.gravity_compensation=false", "budget.total_frames=400", "seed=0,1", "setting=block:elbow_flex,block:shoulder_pan,block:wrist_flex",
+        "env.gravity_compensation=false", "budget.total_frames=400", "seed=0", "ensemble.size=2", "setting=block:elbow_flex,block:shoulder_pan,block:wrist_flex",
         f"init_from={sources},null", f"hydra.sweep.dir={sweep}",
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)

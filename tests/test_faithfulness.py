@@ -162,10 +162,27 @@ def test_a_committed_faithfulness_is_what_its_measurements_give(committed, tmp_p
     saved = json.loads((committed / "faithfulness.json").read_text())
     monkeypatch.chdir(ROOT)
     write(tmp_path, saved["per_run"], saved["skipped"], saved["settings"])
-    for name in ("faithfulness.md", "faithfulness.json"):
-        assert (tmp_path / name).read_text() == (committed / name).read_text(), name
+    assert (tmp_path / "faithfulness.md").read_text() == (committed / "faithfulness.md").read_text()
+    _close(json.loads((tmp_path / "faithfulness.json").read_text()), saved)  # every statistic, to 1e-9
     agents = committed.parent / committed.name.removesuffix("_faithfulness")
     assert sorted(r["run_dir"] for r in saved["per_run"]) == sorted(
         str(p.parent.relative_to(ROOT)) for p in agents.glob("seed*/actor.pt")
     )
     assert saved["settings"]["episodes"] >= 20 and set(saved["settings"]["references"]) == {"zero", "mean"}
+
+
+def _close(a, b, where="$"):
+    """``a == b`` but for floats, equal to 1e-9 (relative; NaN equal to NaN): another CPU's numpy
+    may sum in another order."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            _close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-9, abs=1e-12), where
+    else:
+        assert a == b, where
