@@ -70,7 +70,7 @@ class PairedEpisodes:
     def __init__(self, actor, config: dict, pool: int = 64):
         self.actor, self.kwargs = actor, env_kwargs(config)
         self.env = batch_envs([make_env(**self.kwargs) for _ in range(pool)], [self.kwargs] * pool)
-        self.graph: EntityGraph = make_env(**self.kwargs).entity_graph
+        self.graph: EntityGraph = self.env.entity_graph
         self.flat = FlatPolicy(actor, self.graph)
         self.dtype = next(actor.parameters()).dtype
         self.pool = pool

@@ -189,7 +189,7 @@ def faithfulness_figure(s: dict, entities, title: str, path: Path):
     b.plot(k, s["random_curve"], color="0.4", ls="--", label="random orders (mean)")
     for i, (key, m) in enumerate(s["methods"].items()):
         if key.endswith("/magnitude") or key == PAPER:
-            b.plot(k, m["curve"], marker=".", color=f"C{i % 10}", label=key)
+            b.plot(k, m["curve"], marker=".", color=plt.cm.tab20(i % 20), label=key)
     b.set_xlabel("entities replaced (most important first)")
     b.set_ylabel("mean return")
     b.set_title("deletion curves")
