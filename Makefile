@@ -104,7 +104,7 @@ RECIPE := docs/results/fetch_reach_recipe
 study-fetch-reach-explain: $(STAMP)   # 3 GN 64/32 seeds x 45k frames, their weights, LRP (20 episodes each)
 	-$(TRAIN) -m +experiment=converged_fetch_reach_explanation $(LAUNCH)
 	bash $(RECIPE)/publish.sh explain
-study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 5 MLP 64-64 seeds x 45k frames in 3 packed ensembles
+study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 10 MLP 64-64 seeds x 45k frames in 6 packed ensembles
 	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation $(LAUNCH)
 	bash $(RECIPE)/publish.sh evaluate
 study-fetch-reach-faithfulness: $(STAMP)  # test-time faithfulness of the committed GN and MLP agents (~40 min)

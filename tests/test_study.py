@@ -20,9 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths
 RECIPE = Path("docs/results/fetch_reach_recipe")
 FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
-STUDIES = {  # study: (runs, relevance, test-time faithfulness, report folder), as publish.sh writes them
-    "laptop": (STUDY / "runs", STUDY / "relevance.json", [], STUDY),
-    "converged": (RECIPE / "runs", RECIPE / "gn_explained" / "relevance.json", FAITH, RECIPE / "report"),
+STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder, runs), as publish.sh writes them
+    "laptop": ([STUDY / "runs"], STUDY / "relevance.json", [], STUDY, 80),
+    "converged": ([RECIPE / "runs"], RECIPE / "gn_explained" / "relevance.json", FAITH, RECIPE / "report", 160),
+    "lock_at_zero": (
+        [RECIPE / "runs/fetch_reach/mlp/standard", RECIPE / "lock_at_zero"], None, [], RECIPE / "lock_at_zero_report", 40
+    ),
 }
 
 
@@ -33,18 +36,18 @@ def jobs(experiment: str) -> list[dict]:
 
 
 @pytest.mark.fast
-@pytest.mark.parametrize("prefix", ["study", "converged"])
-def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix):
+@pytest.mark.parametrize("prefix, seeds", [("study", 5), ("converged", 10)])
+def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix, seeds):
     explanation = jobs(f"{prefix}_fetch_reach_explanation")
     assert len(explanation) == 1 and explanation[0]["net"]["kind"] == "gn"
     evaluation = jobs(f"{prefix}_fetch_reach_evaluation")
-    assert [len(member_configs(j)) for j in evaluation] == [40, 35, 5]  # 3 packs x 5 seeds
+    assert [len(member_configs(j)) for j in evaluation] == [40, 35, 5] * (seeds // 5)  # 3 packs x 5 seeds
     runs = set()
     for job in (*explanation, *evaluation):
         for m in check_job(job):
             assert m["env"]["gravity_compensation"] is True
             runs.add((m["net"]["kind"], m["setting"], m["seed"]))
-    assert len(runs) == 3 + 16 * 5
+    assert len(runs) == 3 + 16 * seeds
 
 
 @pytest.mark.fast
@@ -60,12 +63,13 @@ def test_the_converged_explanation_phase_is_the_committed_agents_config():
 
 @pytest.mark.parametrize("study", list(STUDIES))
 def test_the_committed_report_is_what_lrprl_report_makes_of_the_committed_runs(study, tmp_path, monkeypatch):
-    runs, relevance, faithfulness, folder = STUDIES[study]
+    sweeps, relevance, faithfulness, folder, n_runs = STUDIES[study]
     monkeypatch.chdir(ROOT)
-    report([runs], tmp_path, relevance, faithfulness_paths=faithfulness)
+    report(sweeps, tmp_path, relevance, faithfulness_paths=faithfulness)
     for name in ("runs.csv", "report.md"):
         assert (tmp_path / name).read_text() == (folder / name).read_text(), name
     assert {p.name for p in tmp_path.glob("*.png")} <= {p.name for p in folder.glob("*.png")}
-    assert len(list(runs.rglob("result.json"))) == 80
-    assert not list(runs.rglob("*.mcap")) and not list(runs.rglob("checkpoints"))
-    assert os.path.getsize(relevance) < 2_000_000
+    assert sum(len(list(s.rglob("result.json"))) for s in sweeps) == n_runs
+    for runs in sweeps:
+        assert not list(runs.rglob("*.mcap")) and not list(runs.rglob("checkpoints"))
+    assert relevance is None or os.path.getsize(relevance) < 2_000_000

@@ -4,7 +4,7 @@
 # it after training). Each phase's committed outputs are all the next phase needs:
 #   explain   multirun/converged_fetch_reach_explanation -> gn/seed*/{result.json,actor.pt}, then
 #             lrprl-explain of those agents (20 episodes each, no training) -> gn_explained/
-#   evaluate  multirun/converged_fetch_reach_evaluation -> runs/ (every run's result.json)
+#   evaluate  multirun/converged_fetch_reach_evaluation -> runs/, lock_at_zero/ (every run's result.json)
 #   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
 #             -> gn_faithfulness/, mlp_faithfulness/
 #   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
@@ -22,10 +22,13 @@ explain)
   "$BIN/lrprl-explain" "runs=[$DST/gn]" episodes=20 log_to_runs=false training=false "out=$DST/gn_explained"
   ;;
 evaluate)
+  # every finished run of the sweep into runs/ (blockings locked at 0 into lock_at_zero/), added to
+  # what is there: seeds trained on another machine or day stay; one run not done stops the phase
   SRC=multirun/converged_fetch_reach_evaluation
-  rm -rf "$DST/runs"
   (cd "$SRC" && find . -name result.json) | while read -r f; do
-    mkdir -p "$DST/runs/$(dirname "$f")" && cp "$SRC/$f" "$DST/runs/$f"
+    grep -q '"status": "done"' "$SRC/$f" || { echo "$SRC/$f: not done" >&2; exit 1; }
+    case "$f" in *block-lock_at_zero-*) to=lock_at_zero ;; *) to=runs ;; esac
+    mkdir -p "$DST/$to/$(dirname "$f")" && cp "$SRC/$f" "$DST/$to/$f"
   done
   ;;
 faithfulness)
@@ -36,6 +39,7 @@ faithfulness)
 report)
   "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/gn_explained/relevance.json" \
     "faithfulness=[$DST/gn_faithfulness/faithfulness.json,$DST/mlp_faithfulness/faithfulness.json]" "out=$DST/report"
+  "$BIN/lrprl-report" "sweeps=[$DST/runs/fetch_reach/mlp/standard,$DST/lock_at_zero]" "out=$DST/lock_at_zero_report"
   ;;
 *) echo "usage: publish.sh explain|evaluate|faithfulness|report" >&2; exit 2 ;;
 esac

@@ -2,8 +2,9 @@
 # make study-fetch-reach-evaluate (#19, docs/results/fetch_reach_recipe/): the paper's FetchReach
 # evaluation phase with agents that reach the goal. MLP-SAC 64-64 with the recipe (initial
 # temperature 0.05, discount 0.95) on FetchReachJoint with gravity compensation, standard + 8
-# occlusions + 7 blockings x 5 seeds = 80 runs, packed into 3 jobs of one network shape each
-# (standard + the 7 blockings: 40 members; the 7 joint occlusions: 35; the goal occlusion: 5).
+# occlusions + 7 blockings x 10 seeds (the paper's count) = 160 runs, packed into 6 jobs of one
+# network shape and 5 seeds each (standard + the 7 blockings: 40 members; the 7 joint occlusions:
+# 35; the goal occlusion: 5; seeds 0-4, then 5-9).
 defaults:
   - override /env: fetch_reach
   - override /net: mlp
@@ -31,5 +32,5 @@ ensemble:
 hydra:
   sweeper:
     params:
-      seed: ${lrprl.seed_starts:5,${ensemble.size}}   # 5 seeds, ensemble.size per job
+      seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job
       ensemble.settings: ${lrprl.setting_packs:${env.name},${net.kind}}   # 3 packs, one shape each
