@@ -14,7 +14,11 @@ the same venv, with ``torch_threads`` set. agent-frames/s = K × frames / second
 imports). Printed: the medians and their ratio; ``--json``: every timing.
 
 ``--profile``: one run of each case by this tree with its ``Trainer`` methods timed (collect,
-sample, update, evaluate, checkpoint): the split of the run's time.
+sample, update, evaluate, checkpoint): the split of the run's time. And its floor: MuJoCo's own
+``mj_step`` calls (every one timed) and the update's matrix products (the self time of the GEMM ops
+under ``torch.profiler`` over the third batch's updates, per SAC step, times the run's steps) — the
+arithmetic no rewrite of the same algorithm at fp32 avoids, so ``seconds / floor`` bounds what any
+rewrite can buy this tree on this CPU.
 """
 
 from __future__ import annotations
@@ -46,13 +50,14 @@ import torch
 import lrprl.apps.train as app
 from hydra import compose, initialize_config_dir
 from lrprl.sac import train_job
-overrides, job_dir, profile = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3] == "1"
+overrides, job_dir, mode = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3]
 with initialize_config_dir(app.CONF_DIR, version_base="1.3"):
     cfg = compose("train", overrides)
 torch.set_num_threads(cfg.torch_threads)
 spent = {}
-if profile:
+if mode != "time":  # (this tree's Trainer; the baseline only runs "time")
     from lrprl.sac.loop import Trainer
+if mode == "split":  # the Trainer's methods timed, and MuJoCo's own stepping (every mj_step call)
     def timed(name, f):
         def g(*a, **k):
             t = time.perf_counter()
@@ -61,12 +66,40 @@ if profile:
             finally:
                 spent[name] = spent.get(name, 0.0) + time.perf_counter() - t
         return g
-    for name in ("collect", "sample", "update", "evaluate", "checkpoint"):
+    for name in ("collect", "update", "evaluate", "checkpoint"):
         setattr(Trainer, name, timed(name, getattr(Trainer, name)))
+    Trainer.sample = timed("(sample, in update)", Trainer.sample)
+    import mujoco
+    mujoco.mj_step = timed("mujoco", mujoco.mj_step)
+if mode == "gemm":  # the third and fourth batches' updates under torch.profiler: the GEMM ops' time and flop per SAC step
+    update, calls = Trainer.update, []
+    def profiled(self, n):
+        calls.append(n)
+        if len(calls) not in (3, 4):
+            return update(self, n)
+        from torch.profiler import profile
+        with profile(with_flops=len(calls) == 4) as p:  # the time, then (shapes recorded) the flop
+            update(self, n)
+        gemm = [e for e in p.key_averages() if e.key in ("aten::bmm", "aten::baddbmm", "aten::mm", "aten::addmm")]
+        if len(calls) == 3:
+            spent["gemm per SAC step"] = sum(e.self_cpu_time_total for e in gemm) / 1e6 / n
+        else:
+            spent["gemm flop per SAC step"] = sum(e.flops for e in gemm) / n
+    Trainer.update = profiled
+    def peak():  # this core's fp32 GEMM rate: a 4096 x 256 x 256 product, best of 20
+        a, b = torch.randn(4096, 256), torch.randn(256, 256)
+        best = min(_timed_mm(a, b) for _ in range(20))
+        return 2 * 4096 * 256 * 256 / best
+    def _timed_mm(a, b):
+        t = time.perf_counter()
+        torch.mm(a, b)
+        return time.perf_counter() - t
+    spent["peak flop/s"] = peak()
 start = time.perf_counter()
 results = train_job(cfg, job_dir)
 seconds = time.perf_counter() - start
 assert all(r["status"] == "done" for r in results.values()), results
+spent["SAC steps"] = sum(r["updates"] for r in results.values()) / len(results)
 print(json.dumps({"seconds": seconds, "spent": spent}))
 """
 
@@ -88,7 +121,7 @@ def overrides(case: str, frames: int, threads: int) -> list[str]:
     ]
 
 
-def run_once(tree: Path, case: str, frames: int, threads: int, profile: bool = False) -> dict:
+def run_once(tree: Path, case: str, frames: int, threads: int, mode: str = "time") -> dict:
     """One ``train_job`` of ``case`` by the lrprl in ``tree``, in a fresh interpreter."""
     with tempfile.TemporaryDirectory() as job_dir:
         env = os.environ | {"PYTHONPATH": str(tree), "HYDRA_FULL_ERROR": "1"}
@@ -98,7 +131,7 @@ def run_once(tree: Path, case: str, frames: int, threads: int, profile: bool = F
             CHILD,
             json.dumps(overrides(case, frames, threads)),
             job_dir,
-            str(int(profile)),
+            mode,
         ]
         done = subprocess.run(args, cwd=tree, env=env, capture_output=True, text=True)
         if done.returncode:
@@ -124,12 +157,19 @@ def main() -> None:
     args = p.parse_args()
     if args.profile:
         for case in args.cases:
-            r = run_once(ROOT, case, args.frames, args.threads[0], profile=True)
-            k, total = CASES[case][1], r["seconds"]
-            split = "  ".join(f"{n} {s / total:5.1%}" for n, s in r["spent"].items())
-            print(
-                f"{case:9} {k * args.frames / total:8.1f} agent-frames/s  {split}  (rest {1 - sum(r['spent'].values()) / total:.1%})"
-            )
+            r = run_once(ROOT, case, args.frames, args.threads[0], "split")
+            g = run_once(ROOT, case, args.frames, args.threads[0], "gemm")["spent"]
+            k, total, spent = CASES[case][1], r["seconds"], r["spent"]
+            steps = spent.pop("SAC steps")
+            floor = {"mujoco": spent.pop("mujoco"), "gemm": g["gemm per SAC step"] * steps,
+                     "gemm at peak": g["gemm flop per SAC step"] * steps / g["peak flop/s"]}  # fmt: skip
+            split = "  ".join(f"{n} {s / total:5.1%}" for n, s in spent.items())
+            rest = total - sum(v for n, v in spent.items() if not n.startswith("("))
+            print(f"{case:9} {k * args.frames / total:8.1f} agent-frames/s  {split}  (rest {rest / total:.1%})")
+            bound = "  ".join(f"{n} {s / total:5.1%}" for n, s in floor.items())
+            print(f"{'':9} {bound} (peak {g['peak flop/s'] / 1e9:.0f} GFLOP/s)  -> at most "
+                  f"{total / (floor['mujoco'] + floor['gemm']):.2f}x this tree with these GEMMs, "
+                  f"{total / (floor['mujoco'] + floor['gemm at peak']):.2f}x with GEMMs at peak")  # fmt: skip
         return
     record = {"date": str(date.today()), "machine": platform.processor() or platform.machine(),
               "cpus": os.cpu_count(), "baseline": args.baseline, "frames": args.frames, "rows": []}  # fmt: skip
