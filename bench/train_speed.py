@@ -165,7 +165,9 @@ def main() -> None:
                      "gemm at peak": g["gemm flop per SAC step"] * steps / g["peak flop/s"]}  # fmt: skip
             split = "  ".join(f"{n} {s / total:5.1%}" for n, s in spent.items())
             rest = total - sum(v for n, v in spent.items() if not n.startswith("("))
-            print(f"{case:9} {k * args.frames / total:8.1f} agent-frames/s  {split}  (rest {rest / total:.1%})")
+            print(
+                f"{case:9} {k * args.frames / total:8.1f} agent-frames/s  {split}  (rest {rest / total:.1%})"
+            )
             bound = "  ".join(f"{n} {s / total:5.1%}" for n, s in floor.items())
             print(f"{'':9} {bound} (peak {g['peak flop/s'] / 1e9:.0f} GFLOP/s)  -> at most "
                   f"{total / (floor['mujoco'] + floor['gemm']):.2f}x this tree with these GEMMs, "

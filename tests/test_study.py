@@ -22,9 +22,19 @@ RECIPE = Path("docs/results/fetch_reach_recipe")
 FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
 STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder, runs), as publish.sh writes them
     "laptop": ([STUDY / "runs"], STUDY / "relevance.json", [], STUDY, 80),
-    "converged": ([RECIPE / "runs"], RECIPE / "gn_explained" / "relevance.json", FAITH, RECIPE / "report", 160),
+    "converged": (
+        [RECIPE / "runs"],
+        RECIPE / "gn_explained" / "relevance.json",
+        FAITH,
+        RECIPE / "report",
+        160,
+    ),
     "lock_at_zero": (
-        [RECIPE / "runs/fetch_reach/mlp/standard", RECIPE / "lock_at_zero"], None, [], RECIPE / "lock_at_zero_report", 40
+        [RECIPE / "runs/fetch_reach/mlp/standard", RECIPE / "lock_at_zero"],
+        None,
+        [],
+        RECIPE / "lock_at_zero_report",
+        40,
     ),
 }
 
