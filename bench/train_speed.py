@@ -13,12 +13,13 @@ the same venv, with ``torch_threads`` set. agent-frames/s = K × frames / second
 (building the runs, collecting, updating, evaluating, checkpointing; not the interpreter's
 imports). Printed: the medians and their ratio; ``--json``: every timing.
 
-``--profile``: one run of each case by this tree with its ``Trainer`` methods timed (collect,
-sample, update, evaluate, checkpoint): the split of the run's time. And its floor: MuJoCo's own
-``mj_step`` calls (every one timed) and the update's matrix products (the self time of the GEMM ops
-under ``torch.profiler`` over the third batch's updates, per SAC step, times the run's steps) — the
-arithmetic no rewrite of the same algorithm at fp32 avoids, so ``seconds / floor`` bounds what any
-rewrite can buy this tree on this CPU.
+``--profile``: two runs of each case by this tree. One with its ``Trainer`` methods timed
+(collect, update — sampling inside it —, evaluate, checkpoint) and MuJoCo's own ``mj_step`` calls:
+the split of the run's time. One with the third and fourth batches' updates under
+``torch.profiler``: the GEMM ops' (``bmm``, ``baddbmm``, ``mm``, ``addmm``) self time and FLOP per
+SAC step, and this core's fp32 GEMM peak. MuJoCo and the GEMMs are what no fp32 rewrite of the
+same algorithm avoids: the run's seconds over their sum bound what any rewrite can buy this tree
+(with the GEMMs as they run, and at peak).
 """
 
 from __future__ import annotations
