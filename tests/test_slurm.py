@@ -24,10 +24,12 @@ CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
 SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
-# ~50 s alone: it reaches the time limit (1 min), SLURM's warning `signal_delay_s` = 45 s ahead
-# arriving 15-45 s after the start (SLURM checks the limits every 30 s); earlier, a loaded
-# machine can still be importing torch when it comes, before any handler is there to catch it
-LONG = ["budget.total_frames=16000", "budget.eval_every=4000", "budget.checkpoint_every=2000"]
+# Reaching the time limit: SLURM warns (USR2) once the time left is under `signal_delay_s`, at its
+# next limit check (every 30 s), so with a 1-minute limit 15-45 s after the job starts. A job that
+# is still starting (Python, imports) has no handler yet and dies of it: the test shortens the limit
+# only once the job trains, and gives it back once the job is requeued. LONG runs ~100 s alone here,
+# so it is still training when the warning comes on a machine twice as fast.
+LONG = ["budget.total_frames=32000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
 
 
 def _why_not() -> str:
@@ -80,15 +82,23 @@ def result(run_dir) -> dict:
 
 
 def job_of(sweep, index: int, run_dir, timeout=180) -> str:
-    """The array task ``<array>_<index>`` of the sweep (Hydra's job ``index``), once it has
-    written its first checkpoint of ``run_dir``."""
+    """The array task ``<array>_<index>`` of the sweep (Hydra's job ``index``; a sweep of one job
+    is a plain job), once it has written its first checkpoint of ``run_dir``."""
     deadline = time.time() + timeout
     while time.time() < deadline:
-        tasks = list(sweep.glob(f".submitit/*_{index}"))
+        tasks = list(sweep.glob(f".submitit/*_{index}")) or [t for t in sweep.glob(".submitit/*") if "_" not in t.name]
         if tasks and list((Path(run_dir) / "checkpoints").glob("0*")):
             return tasks[0].name
         time.sleep(0.2)
     raise AssertionError(f"{run_dir} wrote no checkpoint within {timeout}s")
+
+
+def requeued(sweep, timeout=120):
+    """Wait until a job of the sweep has been requeued by submitit (its log says so)."""
+    deadline = time.time() + timeout
+    while not any("Requeued job" in p.read_text() for p in sweep.glob(".submitit/*/*_log.out")):
+        assert time.time() < deadline, f"no job of {sweep} requeued within {timeout}s"
+        time.sleep(0.2)
 
 
 def drained(env, timeout=300):
@@ -190,11 +200,16 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     sweep, timed = tmp_path / "sweep", tmp_path / "timed"
     short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
     long = launch(
-        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=45"
+        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=45"
     )
-    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: left alone
+    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: its time
+    # limit cut to 1 minute once it trains (the warning is due), given back once it is requeued
     slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
     slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
+    timed_job = job_of(timed, 0, run_dir(timed, 2))
+    slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=1")
+    requeued(timed)
+    slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=10")
     logs = finish(short) + finish(long)
     assert short.returncode == long.returncode == 0, logs[-3000:]
     drained(cluster)
