@@ -86,7 +86,9 @@ def job_of(sweep, index: int, run_dir, timeout=180) -> str:
     is a plain job), once it has written its first checkpoint of ``run_dir``."""
     deadline = time.time() + timeout
     while time.time() < deadline:
-        tasks = list(sweep.glob(f".submitit/*_{index}")) or [t for t in sweep.glob(".submitit/*") if "_" not in t.name]
+        tasks = list(sweep.glob(f".submitit/*_{index}")) or [
+            t for t in sweep.glob(".submitit/*") if "_" not in t.name
+        ]
         if tasks and list((Path(run_dir) / "checkpoints").glob("0*")):
             return tasks[0].name
         time.sleep(0.2)
