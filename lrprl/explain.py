@@ -16,13 +16,19 @@ import numpy as np
 import torch
 
 from lrprl import checkpoint
-from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
-from lrprl.analysis.heatmap_reading import read_heatmap
+from lrprl.analysis.figures import (
+    heatmap_figure,
+    importance_figure,
+    importance_over_training_figure,
+    seed_heatmaps_figure,
+)
+from lrprl.analysis.heatmap_reading import count_readings, read_heatmap
 from lrprl.envs import env_kwargs, make_env
 from lrprl.lrp import make_rule
 from lrprl.lrp.algorithm import (
     RELEVANCE_TOPIC,
     algorithm1,
+    heatmap,
     relevance_message,
     rollout_states,
     scores,
@@ -179,27 +185,38 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
 
 
 def _relevance_report(matrices, infos, skipped) -> dict:
-    """``relevance.json``: the seed-mean matrix, its scores, and each seed's own."""
+    """``relevance.json``: the seed-mean matrix, its scores and reading, each seed's own, and how
+    many seeds show each reading (``seed_agreement``, :func:`count_readings`)."""
     mean = torch.stack(matrices).mean(0)
     views = scores(mean)
+    own = [scores(m) for m in matrices]
+    actions, entities = infos[0]["actions"], infos[0]["entities"]
     return {
         "env": infos[0]["env"],
         "net": infos[0]["net"],
-        "actions": infos[0]["actions"],
-        "entities": infos[0]["entities"],
+        "actions": actions,
+        "entities": entities,
         "relevance": mean.tolist(),
         **views,
-        "reading": read_heatmap(views["heatmap"], infos[0]["actions"], infos[0]["entities"]),
+        "reading": read_heatmap(views["heatmap"], actions, entities),
+        "seed_agreement": count_readings(
+            [v["heatmap"] for v in own],
+            [v["entity_importance"] for v in own],
+            [v["joint_importance"] for v in own],
+            actions,
+            entities,
+        ),
         "per_run": [
-            info | {"relevance": m.tolist()} | {k: v for k, v in scores(m).items() if k != "heatmap"}
-            for info, m in zip(infos, matrices)
+            info | {"relevance": m.tolist()} | {k: v for k, v in views_m.items() if k != "heatmap"}
+            for info, m, views_m in zip(infos, matrices, own)
         ],
         "skipped": skipped,
     }
 
 
 def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
-    """relevance.json, relevance.npz, heatmap.png, importance.png (error bars: std over seeds)."""
+    """relevance.json, relevance.npz, heatmap.png, importance.png (error bars: std over seeds) and,
+    for several seeds, heatmap_seeds.png (each seed's own heatmap)."""
     (out / "relevance.json").write_text(json.dumps(report, indent=2))
     actions, entities = report["actions"], report["entities"]
     arrays = {
@@ -215,6 +232,10 @@ def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
     n = len(per_run)
     title = f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {report['episodes']} episodes"
     heatmap_figure(arrays["heatmap"], actions, entities, out / "heatmap.png", title)
+    if n > 1:
+        seeds = [r["seed"] for r in report["per_run"]]
+        own = np.stack([heatmap(m).numpy() for m in per_run])
+        seed_heatmaps_figure(own, seeds, actions, entities, out / "heatmap_seeds.png", title)
     spread = {
         k: np.std([r[k] for r in report["per_run"]], axis=0, ddof=1) if n > 1 else None
         for k in ("entity_importance", "joint_importance")

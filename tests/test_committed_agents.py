@@ -52,4 +52,6 @@ def test_committed_agents_explain_again_to_their_committed_relevance(explained, 
     for key in ("relevance", "heatmap", "entity_importance", "joint_importance"):
         np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
     assert again["reading"] == committed["reading"]
+    assert again["seed_agreement"] == committed["seed_agreement"]
+    assert "seeds: goal the top entity" in proc.stdout
     assert "heatmap: goal the top entity" in proc.stdout

@@ -7,10 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from lrprl.analysis.collect import collect
-from lrprl.analysis.figures import evaluation_figure, heatmap_figure
+from lrprl.analysis.figures import evaluation_figure, heatmap_figure, seed_heatmaps_figure
 from lrprl.analysis.report import summarise
+from lrprl.lrp import heatmap
 
 pytestmark = pytest.mark.fast
 RECIPE = Path(__file__).resolve().parents[1] / "docs/results/fetch_reach_recipe"
@@ -70,3 +72,18 @@ def test_the_evaluation_figure_keeps_its_title_and_writes_readable_p_values(tmp_
         assert min(c for _, _, c in texts) > 0.4, "a p-value is hard to read on its cell"
         starred = [t for t, v, _ in texts if t.endswith("*")]
         assert len(starred) == np.count_nonzero(p[~np.eye(len(p), dtype=bool)] <= summary["alpha"])
+
+
+def test_the_per_seed_heatmaps_paint_each_seeds_own_matrix_under_its_seed(tmp_path):
+    rel = json.loads((RECIPE / "gn_explained" / "relevance.json").read_text())
+    heats = np.stack([heatmap(torch.tensor(r["relevance"])).numpy() for r in rel["per_run"]])
+    seeds = [r["seed"] for r in rel["per_run"]]
+    fig = seed_heatmaps_figure(heats, seeds, rel["actions"], rel["entities"], tmp_path / "s.png", "GN")
+    panels = [ax for ax in fig.axes if ax.images and ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == [f"seed {s}" for s in seeds]
+    for ax, heat in zip(panels, heats):
+        np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), heat)
+        assert ax.images[0].get_clim() == (0, 1)  # one colour scale for every seed
+    assert fig._suptitle.get_text() == "GN: each seed"
+    assert not np.allclose(heats[0], heats[1])  # the seeds differ: the panels are not one image
+    assert (tmp_path / "s.png").is_file()

@@ -2,7 +2,7 @@
 
 import pytest
 
-from lrprl.analysis.heatmap_reading import describe, read_heatmap
+from lrprl.analysis.heatmap_reading import count_readings, describe, describe_counts, read_heatmap
 
 pytestmark = pytest.mark.fast
 
@@ -21,3 +21,25 @@ def test_the_goal_column_and_the_diagonal_are_read_per_action():
     assert lines[0] == "goal the top entity for 1/3 actions (not for b: b, c: b)"
     assert lines[1] == "own joint the top non-goal entity for 2/3 actions (not for c: b)"
     assert "goal_top" not in read_heatmap([[1.0, 0.5]], ["a"], ["a", "b"])  # a robot without a goal
+
+
+def test_how_many_agents_show_each_reading_is_counted_on_their_own_heatmaps():
+    actions, entities = ["a", "b"], ["a", "b", "goal"]
+    heats = [
+        [[0.2, 0.1, 1.0], [0.1, 1.0, 0.5]],  # goal top for a; b on its own joint; a's own joint
+        [[0.1, 0.3, 1.0], [0.9, 0.2, 1.0]],  # goal top for both; neither on its own joint
+        [[1.0, 0.1, 0.2], [0.3, 0.4, 1.0]],  # a on its own joint; goal top for b, then its own
+    ]
+    entity_imp = [[0.1, 1.0, 0.5], [0.2, 0.1, 1.0], [0.3, 0.2, 1.0]]
+    joint_imp = [[1.0, 0.5], [0.2, 1.0], [1.0, 0.9]]
+    c = count_readings(heats, entity_imp, joint_imp, actions, entities, top_k=1)
+    assert c["agents"] == 3
+    assert c["goal_top"] == {"a": 2, "b": 2}
+    assert c["own_joint_top"] == {"a": 2, "b": 2}
+    assert c["top_entity"] == {"a": 0, "b": 1, "goal": 2}
+    assert c["top_joints"] == {"a": 2, "b": 1}
+    lines = describe_counts(c, top_k=1)
+    assert lines[0] == "goal the top entity: a 2/3, b 2/3"
+    assert lines[2] == "the most important entity: goal 2/3, b 1/3, a 0/3"
+    assert lines[3] == "among the 1 most important joints: a 2/3, b 1/3"
+    assert "goal_top" not in count_readings([[[1.0, 0.5]]], [[1.0, 0.5]], [[1.0]], ["a"], ["a", "b"])

@@ -59,6 +59,37 @@ def heatmap_figure(heat: np.ndarray, actions: Sequence[str], entities: Sequence[
     return save(fig, path)
 
 
+def seed_heatmaps_figure(heats: np.ndarray, seeds, actions, entities, path, title: str = ""):
+    """Figure 1 for each seed on its own (``heats`` ``[N, A, C]``, each row normalised by its
+    max): one panel a seed on one colour scale, to see which cells of the seed-mean heatmap the
+    seeds share."""
+    heats = np.asarray(heats)
+    cols = min(5, len(heats))
+    rows = -(-len(heats) // cols)
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(0.45 * len(entities) * cols + 2.0, 0.35 * len(actions) * rows + 2.2),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        layout="constrained",
+    )
+    for k, ax in enumerate(axes.flat):
+        if k >= len(heats):
+            ax.set_visible(False)
+            continue
+        im = ax.imshow(heats[k], cmap="viridis", vmin=0, vmax=1, aspect="auto")
+        ax.set_title(f"seed {seeds[k]}", fontsize=9)
+        ax.set_xticks(range(len(entities)), [_label(e) for e in entities], rotation=90, fontsize=7)
+        ax.set_yticks(range(len(actions)), [_label(a) for a in actions], fontsize=7)
+    fig.colorbar(im, ax=axes, fraction=0.02)
+    fig.suptitle(f"{title}: each seed" if title else "LRP relevance of each seed, normalised per action")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return fig
+
+
 def bars(ax, names, values, errors=None, title="", ylabel="", color="C0"):
     x = np.arange(len(names))
     ax.bar(x, values, yerr=errors, color=color, capsize=3)

@@ -21,7 +21,7 @@ def main(cfg) -> None:
         out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
     import torch
 
-    from lrprl.analysis.heatmap_reading import describe
+    from lrprl.analysis.heatmap_reading import describe, describe_counts
     from lrprl.checkpoint import CheckpointError
     from lrprl.explain import explain, importance_over_training
     from lrprl.lrp import make_rule
@@ -41,9 +41,15 @@ def main(cfg) -> None:
         print(f"  {entity:<14} {imp:5.2f} {'#' * round(20 * imp)}")
     for line in describe(report["reading"], report["actions"]):  # the paper's Figure 1 readings
         print(f"  heatmap: {line}")
+    if report["seed_agreement"]["agents"] > 1:
+        for line in describe_counts(report["seed_agreement"]):  # and how many seeds show each
+            print(f"  seeds: {line}")
     if cfg.training and importance_over_training(list(cfg.runs), out):
         print(f"  importance over training -> {out / 'importance_over_training.png'}")
-    print(f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png")
+    print(
+        f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png"
+        + (", heatmap_seeds.png" if len(report["per_run"]) > 1 else "")
+    )
 
 
 if __name__ == "__main__":
