@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -112,6 +112,14 @@ study-fetch-reach-faithfulness: $(STAMP)  # test-time faithfulness of the commit
 study-fetch-reach-report: $(STAMP)    # the report of the committed runs, relevance and faithfulness (seconds)
 	bash $(RECIPE)/publish.sh report
 	@echo "Report: $(RECIPE)/report/report.md"
+# Fault adaptation from the converged agents: the standard MLP agents of seeds 5-9 (trained, or
+# reused when done, with their checkpoints), each of the 3 critical joints broken in both lock
+# modes, adapted and from scratch: 60 runs x 45k frames in 4 packs (~1.5 h on 2 cores)
+study-fetch-reach-adapt: $(STAMP)
+	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation hydra.sweeper.params.seed=5 'ensemble.settings=[standard]' torch_threads=1 $(LAUNCH)
+	-$(TRAIN) -m +experiment=converged_fetch_reach_adaptation $(LAUNCH)
+	bash $(RECIPE)/publish.sh adapt
+	@echo "Reports: $(RECIPE)/adaptation_report/{lock,lock_at_zero}/report.md"
 study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report
 
 # The first FetchReach study at laptop scale (#12, docs/results/fetch_reach_laptop/: agents that

@@ -8,10 +8,12 @@
 #   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
 #             -> gn_faithfulness/, mlp_faithfulness/
 #   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
+#   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every run's result.json), then
+#             one adaptation report per lock mode -> adaptation_report/{lock,lock_at_zero}/
 set -euo pipefail
 DST=docs/results/fetch_reach_recipe
 BIN=${BIN:-.venv/bin}
-case "${1:?usage: publish.sh explain|evaluate|faithfulness|report}" in
+case "${1:?usage: publish.sh explain|evaluate|faithfulness|report|adapt}" in
 explain)
   SRC=multirun/converged_fetch_reach_explanation/fetch_reach/gn/standard
   for run in "$SRC"/seed*; do
@@ -41,5 +43,16 @@ report)
     "faithfulness=[$DST/gn_faithfulness/faithfulness.json,$DST/mlp_faithfulness/faithfulness.json]" "out=$DST/report"
   "$BIN/lrprl-report" "sweeps=[$DST/runs/fetch_reach/mlp/standard,$DST/lock_at_zero]" "out=$DST/lock_at_zero_report"
   ;;
-*) echo "usage: publish.sh explain|evaluate|faithfulness|report" >&2; exit 2 ;;
+adapt)
+  SRC=multirun/converged_fetch_reach_adaptation
+  (cd "$SRC" && find . -name result.json) | while read -r f; do
+    grep -q '"status": "done"' "$SRC/$f" || { echo "$SRC/$f: not done" >&2; exit 1; }
+    mkdir -p "$DST/adaptation/$(dirname "$f")" && cp "$SRC/$f" "$DST/adaptation/$f"
+  done
+  for mode in lock lock_at_zero; do  # the healthy policy's importance: the MLP agents of the recipe
+    sweeps=$(ls -d "$DST"/adaptation/{adapted,scratch}/fetch_reach/mlp/block-"$mode"-* | paste -sd, -)
+    "$BIN/lrprl-report" "sweeps=[$sweeps]" "relevance=$DST/mlp_explained/relevance.json" "out=$DST/adaptation_report/$mode"
+  done
+  ;;
+*) echo "usage: publish.sh explain|evaluate|faithfulness|report|adapt" >&2; exit 2 ;;
 esac
