@@ -8,8 +8,10 @@
 #   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
 #             -> gn_faithfulness/, mlp_faithfulness/
 #   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
-#   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every run's result.json), then
-#             one adaptation report per lock mode -> adaptation_report/{lock,lock_at_zero}/
+#   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every run's result.json), the
+#             adapted runs' sources -> adaptation_sources/seed*/{result.json,actor.pt}, their
+#             lrprl-explain -> adaptation_sources_explained/, one adaptation report per lock mode
+#             -> adaptation_report/{lock,lock_at_zero}/
 set -euo pipefail
 DST=docs/results/fetch_reach_recipe
 BIN=${BIN:-.venv/bin}
@@ -22,6 +24,7 @@ explain)
     cp "$run/result.json" "$run/actor.pt" "$DST/gn/$(basename "$run")/"
   done
   "$BIN/lrprl-explain" "runs=[$DST/gn]" episodes=20 log_to_runs=false training=false "out=$DST/gn_explained"
+  rm -f "$DST/gn_explained/relevance.npz"  # the same numbers as relevance.json
   ;;
 evaluate)
   # every finished run of the sweep into runs/ (blockings locked at 0 into lock_at_zero/), added to
@@ -49,9 +52,20 @@ adapt)
     grep -q '"status": "done"' "$SRC/$f" || { echo "$SRC/$f: not done" >&2; exit 1; }
     mkdir -p "$DST/adaptation/$(dirname "$f")" && cp "$SRC/$f" "$DST/adaptation/$f"
   done
-  for mode in lock lock_at_zero; do  # the healthy policy's importance: the MLP agents of the recipe
+  # the adapted runs' sources (each run's init_from): their weights and result, and their LRP
+  # explanation, the healthy policy's importance the report compares with each fault's drop
+  grep -ho '"run_dir": "[^"]*/standard/seed[0-9]*"' "$DST"/adaptation/adapted/*/*/*/seed*/result.json |
+    cut -d'"' -f4 | sort -u | while read -r run; do
+    mkdir -p "$DST/adaptation_sources/$(basename "$run")"
+    cp "$run/result.json" "$run/actor.pt" "$DST/adaptation_sources/$(basename "$run")/"
+  done
+  "$BIN/lrprl-explain" "runs=[$DST/adaptation_sources]" episodes=20 log_to_runs=false training=false \
+    "out=$DST/adaptation_sources_explained"
+  rm -f "$DST/adaptation_sources_explained/relevance.npz"
+  for mode in lock lock_at_zero; do
     sweeps=$(ls -d "$DST"/adaptation/{adapted,scratch}/fetch_reach/mlp/block-"$mode"-* | paste -sd, -)
-    "$BIN/lrprl-report" "sweeps=[$sweeps]" "relevance=$DST/mlp_explained/relevance.json" "out=$DST/adaptation_report/$mode"
+    "$BIN/lrprl-report" "sweeps=[$sweeps]" "relevance=$DST/adaptation_sources_explained/relevance.json" \
+      "out=$DST/adaptation_report/$mode"
   done
   ;;
 *) echo "usage: publish.sh explain|evaluate|faithfulness|report|adapt" >&2; exit 2 ;;
