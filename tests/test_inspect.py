@@ -73,7 +73,7 @@ def test_a_truncated_log_is_reported_and_recovered(run_log, tmp_path):
 def test_the_torchrl_logger_writes_hparams_and_refuses_what_it_cannot_store(tmp_path):
     import torch
 
-    from lrprl.mcap_log import MCAPLogger
+    from lrprl.mcap_logger import MCAPLogger
 
     with McapWriter(tmp_path / "log.mcap", {}) as writer:
         logger = MCAPLogger(writer)

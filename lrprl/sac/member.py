@@ -18,7 +18,8 @@ from torchrl.envs import EnvBase
 
 from lrprl import checkpoint, run
 from lrprl.envs import env_kwargs, make_env
-from lrprl.mcap_log import MCAPLogger, McapWriter
+from lrprl.mcap_log import McapWriter
+from lrprl.mcap_logger import MCAPLogger
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import build_qvalue
 from lrprl.sac.record import Progress, new_result, open_log, write_result
