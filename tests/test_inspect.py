@@ -86,3 +86,14 @@ def test_the_torchrl_logger_writes_hparams_and_refuses_what_it_cannot_store(tmp_
     log = read_log(tmp_path / "log.mcap")
     assert log.topic("/hparams") == [{"hparams": {"sac": {"alpha_init": 0.05}, "seed": 3}}]
     assert log.topic("/train") == [{"frame": 7, "loss": 1.5}]
+
+
+def test_reading_logs_and_reporting_need_no_torch():
+    """lrprl-inspect and lrprl-report start in well under a second: nothing they import pulls in
+    torch or torchrl (~5 s of imports; the training loop's TorchRL logger lives apart)."""
+    code = (
+        "import sys, lrprl.mcap_log, lrprl.apps.inspect, lrprl.analysis.report, lrprl.analysis.collect;"
+        "print(sorted(m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
