@@ -114,7 +114,8 @@ study-fetch-reach-report: $(STAMP)    # the report of the committed runs, releva
 	@echo "Report: $(RECIPE)/report/report.md"
 # Fault adaptation from the converged agents: the standard MLP agents of seeds 5-9 (trained, or
 # reused when done, with their checkpoints), each of the 3 critical joints broken in both lock
-# modes, adapted and from scratch: 60 runs x 45k frames in 4 packs (~1.5 h on 2 cores)
+# modes: 30 runs x 45k frames in 2 packs (about 1 h on 2 cores); from scratch is the evaluation's
+# committed blocking runs of the same seeds (the same training but for init_from)
 study-fetch-reach-adapt: $(STAMP)
 	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation hydra.sweeper.params.seed=5 'ensemble.settings=[standard]' torch_threads=1 $(LAUNCH)
 	-$(TRAIN) -m +experiment=converged_fetch_reach_adaptation $(LAUNCH)

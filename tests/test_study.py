@@ -74,30 +74,29 @@ def test_the_converged_explanation_phase_is_the_committed_agents_config():
 @pytest.mark.fast
 def test_the_adaptation_phase_breaks_the_critical_joints_of_the_evaluations_agents():
     """converged_fetch_reach_adaptation: 3 joints x 2 lock modes x seeds 5-9, adapted from the
-    evaluation's standard agents and from scratch; a scratch run is the evaluation's blocking run
-    of the same joint, mode and seed (its committed config, but for the sweep's name and the
-    relevance logged while it trains)."""
+    evaluation's standard agents. Its comparison from scratch is the evaluation's committed
+    blocking run of the same joint, mode and seed: the same config but for what adapting adds
+    (init_from, init_buffer), the sweep's name and the relevance logged while it trains."""
     runs = {}
     for job in jobs("converged_fetch_reach_adaptation"):
         for m in check_job(job):
-            key = (m["ablation"]["mode"], m["setting"], m["seed"], m["init_from"])
-            runs[key] = m
-    assert len(runs) == 60
+            runs[(m["ablation"]["mode"], m["setting"], m["seed"])] = m
+    assert len(runs) == 30
     assert {k[0] for k in runs} == {"lock", "lock_at_zero"}
     assert {k[1] for k in runs} == {"block:elbow_flex", "block:wrist_flex", "block:forearm_roll"}
     assert {k[2] for k in runs} == set(range(5, 10))
-    assert {k[3] for k in runs} == {None, "multirun/converged_fetch_reach_evaluation"}
-    for (mode, setting, seed, source), m in runs.items():
+    for (mode, setting, seed), m in runs.items():
         assert m["explain_during_training"] and m["init_buffer"] == "empty"
-        if source:
-            continue
+        assert m["init_from"] == "multirun/converged_fetch_reach_evaluation"
         folder = "runs" if mode == "lock" else "lock_at_zero"
         tag = f"block-{mode}-{setting.split(':')[1]}"
         committed = json.loads(
             (ROOT / RECIPE / folder / "fetch_reach/mlp" / tag / f"seed{seed}" / "result.json").read_text()
         )
-        same = m | {k: committed["config"][k] for k in ("sweep_name", "explain_during_training", "ensemble")}
-        assert config_hash(same) == committed["config_hash"], (mode, setting, seed)
+        assert committed["status"] == "done" and not committed["config"]["init_from"]
+        kept = ("sweep_name", "explain_during_training", "ensemble", "init_from", "init_buffer")
+        scratch = m | {k: committed["config"][k] for k in kept}
+        assert config_hash(scratch) == committed["config_hash"], (mode, setting, seed)
 
 
 @pytest.mark.parametrize("study", list(STUDIES))

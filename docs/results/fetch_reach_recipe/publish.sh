@@ -8,7 +8,7 @@
 #   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
 #             -> gn_faithfulness/, mlp_faithfulness/
 #   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
-#   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every run's result.json), the
+#   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every adapted run's result.json), the
 #             adapted runs' sources -> adaptation_sources/seed*/{result.json,actor.pt}, their
 #             lrprl-explain -> adaptation_sources_explained/, one adaptation report per lock mode
 #             -> adaptation_report/{lock,lock_at_zero}/
@@ -62,8 +62,14 @@ adapt)
   "$BIN/lrprl-explain" "runs=[$DST/adaptation_sources]" episodes=20 log_to_runs=false training=false \
     "out=$DST/adaptation_sources_explained"
   rm -f "$DST/adaptation_sources_explained/relevance.npz"
+  # against the same fault from scratch: the evaluation's committed blocking runs of the same
+  # joints, mode and seeds (the same training but for init_from: tests/test_study.py)
   for mode in lock lock_at_zero; do
-    sweeps=$(ls -d "$DST"/adaptation/{adapted,scratch}/fetch_reach/mlp/block-"$mode"-* | paste -sd, -)
+    folder=$([ "$mode" = lock ] && echo runs || echo lock_at_zero)
+    adapted=$(ls -d "$DST"/adaptation/adapted/fetch_reach/mlp/block-"$mode"-*/seed*)
+    scratch=$(for run in $adapted; do
+      echo "$DST/$folder/fetch_reach/mlp/$(basename "$(dirname "$run")")/$(basename "$run")"; done)
+    sweeps=$(echo $adapted $scratch | tr ' ' ,)
     "$BIN/lrprl-report" "sweeps=[$sweeps]" "relevance=$DST/adaptation_sources_explained/relevance.json" \
       "out=$DST/adaptation_report/$mode"
   done

@@ -4,10 +4,12 @@
 # 5-9 (their final checkpoints: `make study-fetch-reach-evaluate` trains them, and keeps them), each
 # get one of the paper's critical joints broken — elbow_flex, wrist_flex, forearm_roll — locked where
 # it stands (lock) or at 0 (lock_at_zero, as the authors), and train on under the fault for the
-# recipe's 45k frames (adapted/); the same fault learnt from scratch with the same budget and seeds
-# is the comparison (scratch/: the evaluation's blocking runs again). 3 joints x 2 modes x 5 seeds
-# x 2 = 60 runs in 4 jobs of 15 members. Relevance is logged at every evaluation, the first (frame
-# 0) being the old policy on the broken robot.
+# recipe's 45k frames: 3 joints x 2 modes x 5 seeds = 30 runs in 2 jobs of 15 members. Relevance is
+# logged at every evaluation, the first (frame 0) being the old policy on the broken robot.
+# The comparison, the same fault learnt from scratch with the same budget and seeds, is not trained
+# again: it is the evaluation's blocking run of that joint, mode and seed (runs/ and lock_at_zero/),
+# the same config but for init_from (tests/test_study.py), and logging relevance while training
+# changes no number of a run.
 defaults:
   - override /env: fetch_reach
   - override /net: mlp
@@ -31,6 +33,7 @@ budget:
 progress: false
 torch_threads: 1
 explain_during_training: true
+init_from: multirun/converged_fetch_reach_evaluation   # its standard run of the same seed
 init_buffer: empty   # the old transitions follow the old dynamics
 setting: ${ensemble.settings.0}   # names the job's directory; each member gets its own
 ensemble:
@@ -43,4 +46,3 @@ hydra:
     params:
       seed: 5   # seeds 5-9: the sources with checkpoints
       ablation.mode: lock,lock_at_zero
-      init_from: multirun/converged_fetch_reach_evaluation,null   # adapted | scratch
