@@ -94,7 +94,7 @@ run: $(STAMP)
 	$(VIDEO) run=multirun/demo_explanation/fetch_reach/gn/standard/seed0 out=multirun/demo_explanation/video
 	-$(TRAIN) -m +experiment=demo_evaluation $(LAUNCH)
 	$(REPORT) sweeps=[multirun/demo_evaluation] relevance=multirun/demo_explanation/explain/relevance.json out=multirun/demo_report
-	@echo "Trained agents (committed GN-SAC, 45k frames, success 0.86): multirun/trained_agents/explain/heatmap.png, importance.png; on the robot: multirun/trained_agents/video/"
+	@echo "Trained agents (the 10 committed GN-SAC agents, 45k frames, success 0.67; seed0 reaches in 97 %): multirun/trained_agents/explain/heatmap.png, importance.png; on the robot: multirun/trained_agents/video/"
 	@echo "Demo scale (2 000 frames: the pipeline end to end, agents not trained to reach): multirun/demo_report/report.md (figures beside it); multirun/demo_explanation/explain/, video/"
 
 # The converged FetchReachJoint study (docs/results/fetch_reach_recipe/): agents that reach the

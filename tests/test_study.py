@@ -20,6 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths
 RECIPE = Path("docs/results/fetch_reach_recipe")
 FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
+
+
 STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder, runs), as publish.sh writes them
     "laptop": ([STUDY / "runs"], STUDY / "relevance.json", [], STUDY, 80),
     "converged": (
@@ -46,10 +48,11 @@ def jobs(experiment: str) -> list[dict]:
 
 
 @pytest.mark.fast
-@pytest.mark.parametrize("prefix, seeds", [("study", 5), ("converged", 10)])
-def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix, seeds):
+@pytest.mark.parametrize("prefix, seeds, explained", [("study", 5, 3), ("converged", 10, 10)])
+def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix, seeds, explained):
     explanation = jobs(f"{prefix}_fetch_reach_explanation")
-    assert len(explanation) == 1 and explanation[0]["net"]["kind"] == "gn"
+    assert sum(len(member_configs(j)) for j in explanation) == explained
+    assert {j["net"]["kind"] for j in explanation} == {"gn"}
     evaluation = jobs(f"{prefix}_fetch_reach_evaluation")
     assert [len(member_configs(j)) for j in evaluation] == [40, 35, 5] * (seeds // 5)  # 3 packs x 5 seeds
     runs = set()
@@ -57,18 +60,20 @@ def test_the_studys_experiments_compose_into_the_runs_it_reports(prefix, seeds):
         for m in check_job(job):
             assert m["env"]["gravity_compensation"] is True
             runs.add((m["net"]["kind"], m["setting"], m["seed"]))
-    assert len(runs) == 3 + 16 * seeds
+    assert len(runs) == explained + 16 * seeds
 
 
 @pytest.mark.fast
 def test_the_converged_explanation_phase_is_the_committed_agents_config():
-    """The experiment trains what docs/results/fetch_reach_recipe/gn/ holds: the same config (the
-    config hash, but for the sweep's name)."""
-    (job,) = jobs("converged_fetch_reach_explanation")
-    for seed, member in enumerate(member_configs(job)):
-        committed = json.loads((ROOT / RECIPE / "gn" / f"seed{seed}" / "result.json").read_text())
+    """The experiment trains what docs/results/fetch_reach_recipe/gn/ holds, its 10 seeds: the
+    same configs (the config hash, but for the sweep's name)."""
+    members = [m for job in jobs("converged_fetch_reach_explanation") for m in member_configs(job)]
+    assert sorted(m["seed"] for m in members) == list(range(10))
+    assert sorted(p.name for p in (ROOT / RECIPE / "gn").glob("seed*")) == [f"seed{s}" for s in range(10)]
+    for member in members:
+        committed = json.loads((ROOT / RECIPE / "gn" / f"seed{member['seed']}" / "result.json").read_text())
         member = member | {"sweep_name": committed["config"]["sweep_name"]}
-        assert config_hash(member) == committed["config_hash"], seed
+        assert config_hash(member) == committed["config_hash"], member["seed"]
 
 
 @pytest.mark.fast

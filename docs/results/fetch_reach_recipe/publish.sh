@@ -66,7 +66,7 @@ adapt)
   # joints, mode and seeds (the same training but for init_from: tests/test_study.py)
   for mode in lock lock_at_zero; do
     folder=$([ "$mode" = lock ] && echo runs || echo lock_at_zero)
-    adapted=$(ls -d "$DST"/adaptation/adapted/fetch_reach/mlp/block-"$mode"-*/seed*)
+    adapted=$(LC_ALL=C ls -d "$DST"/adaptation/adapted/fetch_reach/mlp/block-"$mode"-*/seed*)  # as the suite
     scratch=$(for run in $adapted; do
       echo "$DST/$folder/fetch_reach/mlp/$(basename "$(dirname "$run")")/$(basename "$run")"; done)
     sweeps=$(echo $adapted $scratch | tr ' ' ,)

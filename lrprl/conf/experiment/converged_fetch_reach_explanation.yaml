@@ -2,8 +2,9 @@
 # make study-fetch-reach-explain (#19, docs/results/fetch_reach_recipe/): the paper's FetchReach
 # explanation phase with agents that reach the goal. GN-SAC (GN 64/32, Q head 256-256) with the
 # recipe (initial temperature 0.05, discount 0.95) on FetchReachJoint with gravity compensation,
-# 3 seeds trained as one ensemble; the committed agents (docs/results/fetch_reach_recipe/gn/) are
-# these runs' result.json and actor.pt.
+# 10 seeds (the paper's count) in 2 ensembles of 5; the committed agents
+# (docs/results/fetch_reach_recipe/gn/) are these runs' result.json and actor.pt (trained as packs
+# of 3, 4 and 3 seeds: a pack member is its lone run, so any packing gives the same agents).
 defaults:
   - override /env: fetch_reach
   - override /net: gn
@@ -27,8 +28,8 @@ budget:
 progress: false
 torch_threads: 1   # as the committed agents were trained (one thread each job)
 ensemble:
-  size: 3
+  size: 5
 hydra:
   sweeper:
     params:
-      seed: ${lrprl.seed_starts:3,${ensemble.size}}   # 3 seeds, ensemble.size per job
+      seed: ${lrprl.seed_starts:10,${ensemble.size}}   # 10 seeds, ensemble.size per job
