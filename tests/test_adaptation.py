@@ -12,7 +12,7 @@ from helpers import TINY, config, train_run
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from lrprl import checkpoint, run
-from lrprl.analysis import adaptation
+from lrprl.analysis import adaptation, adaptation_report
 from lrprl.explain import during_training
 from lrprl.mcap_log import read_log
 from lrprl.sac import train
@@ -170,6 +170,30 @@ def test_recovery_substitution_and_fault_faithfulness_on_fixed_numbers():
     assert adaptation.recovery(-5.0, -5.0, -4.0) != adaptation.recovery(
         -5.0, -5.0, -4.0
     )  # NaN: nothing was lost
+
+
+def test_the_section_says_which_joints_the_policy_stops_driving_and_which_it_reads():
+    """Joint importance (each action's relevance) and entity importance are each tested for a
+    change under adaptation, and the section names what moved, in the robot's names."""
+
+    def row(seed, adapted):
+        evals = [
+            {"frame": 0, "return": -9.0, "entity_importance": [0.5, 0.5], "joint_importance": [1.0, 0.6]},
+            {"frame": 9, "return": -4.0, "entity_importance": [0.5, 0.5 + 0.001 * seed],
+             "joint_importance": [0.2 + 0.01 * seed, 0.6 + 0.001 * seed]},
+        ]  # fmt: skip
+        init = {"run_dir": f"s{seed}", "final_performance": -2.0} if adapted else None
+        return {"seed": seed, "kind": "block", "target": "a", "status": "done", "final_performance": -4.0,
+                "evals": evals, "init_from": init, "actions": ["a", "b"]}  # fmt: skip
+
+    summary = adaptation.summarise([row(s, adapted) for s in range(4) for adapted in (True, False)])
+    md = "\n".join(adaptation_report.section(summary, ["e0", "e1"], ["a", "b"], "env", "mlp", []))
+    reads, drives = md.split("Which of its joints the policy drives")
+    assert "- a broken: no significant change (n = 4)" in reads
+    (line,) = [x for x in drives.splitlines() if x.startswith("- a broken:")]
+    assert (
+        line.startswith("- a broken: a fell (1.00 → 0.21,") and "b rose" not in line and "b fell" not in line
+    )
 
 
 def test_an_ensemble_of_adapting_runs_starts_each_member_from_its_own_source(sources, tmp_path):

@@ -22,6 +22,13 @@ RECIPE = Path("docs/results/fetch_reach_recipe")
 FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
 
 
+def adaptation(mode: str) -> list[Path]:
+    """The adaptation report's inputs, as publish.sh passes them: the adapted runs of one lock
+    mode, and the evaluation's blocking runs of the same joints and seeds learnt from scratch."""
+    adapted = sorted((ROOT / RECIPE / "adaptation/adapted/fetch_reach/mlp").glob(f"block-{mode}-*/seed*"))
+    scratch = RECIPE / ("runs" if mode == "lock" else "lock_at_zero") / "fetch_reach/mlp"
+    return [run.relative_to(ROOT) for run in adapted] + [scratch / r.parent.name / r.name for r in adapted]
+
 STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder, runs), as publish.sh writes them
     "laptop": ([STUDY / "runs"], STUDY / "relevance.json", [], STUDY, 80),
     "converged": (
@@ -38,6 +45,16 @@ STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder,
         RECIPE / "lock_at_zero_report",
         40,
     ),
+    **{
+        f"adaptation_{mode}": (
+            adaptation(mode),
+            RECIPE / "adaptation_sources_explained" / "relevance.json",
+            [],
+            RECIPE / "adaptation_report" / mode,
+            30,
+        )
+        for mode in ("lock", "lock_at_zero")
+    },
 }
 
 

@@ -88,7 +88,9 @@ def _importance_grid(summary: dict, entities: list[str], path: Path, title: str)
     save(fig, path, dpi=100)
 
 
-def section(summary: dict, entities: list[str], env: str, net: str, figure_names: list[str]) -> list[str]:
+def section(
+    summary: dict, entities: list[str], actions: list[str], env: str, net: str, figure_names: list[str]
+) -> list[str]:
     """report.md's adaptation section, with how to read it."""
     fmt = lambda x: "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"  # noqa: E731
     md = [
@@ -111,13 +113,17 @@ def section(summary: dict, entities: list[str], env: str, net: str, figure_names
             for j, s in summary["joints"].items() if s["recovery"]["free"]]  # fmt: skip
     if free:
         md += ["", "The fault cost nothing (broken ≥ healthy) in: " + "; ".join(free) + "."]
+    alpha = summary.get("alpha", stats.ALPHA)
     md += [
         "",
-        "Substitution (entity importance right after the fault → after adaptation; paired t-test over seeds,",
-        f"adjusted over every joint × entity, adjusted p ≤ {summary.get('alpha', stats.ALPHA)}):",
+        "Substitution (importance right after the fault → after adaptation; paired t-test over seeds,",
+        f"adjusted over every broken joint × item, adjusted p ≤ {alpha}). What the policy reads (entity",
+        "importance):",
         "",
     ]
-    md += _substitution(summary, entities)
+    md += _substitution(summary, entities, "entity_importance")
+    md += ["", "Which of its joints the policy drives (joint importance: each action's relevance):", ""]
+    md += _substitution(summary, actions, "joint_importance")
     faith = summary["faithfulness"]
     md.append("")
     if "spearman" in faith:
@@ -135,11 +141,12 @@ def section(summary: dict, entities: list[str], env: str, net: str, figure_names
     return md
 
 
-def _substitution(summary: dict, entities: list[str]) -> list[str]:
-    """One line per broken joint: the entities whose importance changed under adaptation."""
+def _substitution(summary: dict, names: list[str], key: str) -> list[str]:
+    """One line per broken joint: the items (``key``: entity or joint importance) whose
+    importance changed under adaptation."""
     lines = []
     for j, s in summary["joints"].items():
-        change = s["entity_importance"]
+        change = s[key]
         if change is None:
             lines.append(f"- {j}: no importance logged (train with explain_during_training=true)")
             continue
@@ -149,7 +156,7 @@ def _substitution(summary: dict, entities: list[str]) -> list[str]:
         moved = [
             f"{e} {'rose' if a > b else 'fell'} ({b:.2f} → {a:.2f}, p = {p:.3f}, adjusted {q:.3f})"
             for e, b, a, p, q in zip(
-                entities, change["before"], change["after"], change["p"], change["p_adjusted"]
+                names, change["before"], change["after"], change["p"], change["p_adjusted"]
             )
             if q <= summary.get("alpha", stats.ALPHA)
         ]

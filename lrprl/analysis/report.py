@@ -210,7 +210,7 @@ def _adaptation(group: list[dict], relevance, env: str, net: str, out: Path, cor
     actions = next((r["actions"] for r in group if r.get("actions")), [])
     tag, title = f"{env}_{net}", f"{env} ({net.upper()} agents): fault adaptation"
     names = adaptation_report.figures(summary, entities, actions, out, tag, title)
-    md = adaptation_report.section(summary, entities, env, net, names)
+    md = adaptation_report.section(summary, entities, actions, env, net, names)
     problems = [r for r in group if r["status"] != "done"]
     if problems:
         md += ["Runs not in the statistics:", ""]
