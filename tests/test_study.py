@@ -29,6 +29,7 @@ def adaptation(mode: str) -> list[Path]:
     scratch = RECIPE / ("runs" if mode == "lock" else "lock_at_zero") / "fetch_reach/mlp"
     return [run.relative_to(ROOT) for run in adapted] + [scratch / r.parent.name / r.name for r in adapted]
 
+
 STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder, runs), as publish.sh writes them
     "laptop": ([STUDY / "runs"], STUDY / "relevance.json", [], STUDY, 80),
     "converged": (
