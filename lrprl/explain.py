@@ -88,9 +88,7 @@ def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_a
     ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor, config, frames = load_policy(run_dir)
     actor = actor.double()
-    env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
-    states = rollout_states(env, actor, episodes)
-    graph = env.entity_graph
+    states, graph = rollout_states(env_kwargs(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes)
     r = algorithm1(actor, graph, states, rule, sign, seed_at)
     info = {
         "run_dir": str(run_dir),

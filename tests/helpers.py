@@ -43,3 +43,19 @@ def train_run(cfg, run_dir, on_eval=()):
 
     (result,) = train_job(cfg, run_dir, on_eval_of=lambda config: list(on_eval)).values()
     return result
+
+
+def sequential_rollouts(env, actor, episodes: int, max_steps: int = 10**7):
+    """The oracle of :func:`lrprl.lrp.algorithm.rollout_states`: ``episodes`` deterministic
+    episodes of ``actor`` (in its own dtype) one after another in ``env``, TorchRL's
+    ``env.rollout`` each, concatenated."""
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from lrprl.lrp.algorithm import InDtype
+
+    dtype = next(actor.parameters()).dtype
+    policy = actor if dtype == env.action_spec.dtype else InDtype(actor, env.action_spec.dtype)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        runs = [env.rollout(max_steps, policy, break_when_any_done=True) for _ in range(episodes)]
+    return torch.cat(runs, 0)

@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import sequential_rollouts
 from torch import nn
 
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
 from lrprl.envs import env_kwargs, make_env
 from lrprl.explain import load_policy
 from lrprl.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
-from lrprl.lrp.algorithm import rollout_states
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = {net: ROOT / f"docs/results/fetch_reach_recipe/{net}/seed0" for net in ("gn", "mlp")}
@@ -36,7 +36,7 @@ def test_paired_rows_run_the_episode_a_lone_env_runs_from_that_seed(net):
     actor, config = agent(net)
     lone = make_env(**env_kwargs(config))
     lone.base_env._env.reset(seed=7)
-    expected = rollout_states(lone, actor, 1)
+    expected = sequential_rollouts(lone, actor, 1)
     for pool in (4, 2):  # one batch with an idle row; two batches
         episodes = PairedEpisodes(actor, config, pool=pool)
         d = episodes.graph.obs_dim

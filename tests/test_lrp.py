@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from helpers import ROBOTS
+from helpers import ROBOTS, sequential_rollouts
 from torch import nn
 
 from lrprl.envs import entity_graph, make_env
@@ -166,9 +166,10 @@ def test_hooks_leave_the_actor_unchanged():
 def test_algorithm1_scores_and_sign_convention():
     env = make_env("fetch_reach", "graph", seed=0)
     actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
-    st = rollout_states(env, actor, episodes=2, max_steps=30)
-    assert st.shape[0] == 60  # 2 episodes of 30 steps
-    r = algorithm1(actor, env.entity_graph, rollout_states(env, actor, episodes=1))
+    kwargs = dict(env="fetch_reach", obs="graph")
+    st, graph = rollout_states(kwargs, 0, actor, episodes=2, max_steps=30)
+    assert st.shape[0] == 60 and graph.entities == env.entity_graph.entities  # 2 episodes of 30 steps
+    r = algorithm1(actor, graph, rollout_states(kwargs, 0, actor, episodes=1)[0])
     assert r.shape == (7, 8)
     per_step = LRP(actor, env.entity_graph)(st).entities
     torch.testing.assert_close(average(per_step), per_step.mean(0))
@@ -179,6 +180,32 @@ def test_algorithm1_scores_and_sign_convention():
     torch.testing.assert_close(entity_importance(r), r.mean(0).abs() / r.mean(0).abs().max())
     with pytest.raises(ValueError, match="signed, abs"):
         average(per_step, "squared")
+
+
+@pytest.mark.parametrize(
+    "kwargs,net",
+    [
+        (dict(env="fetch_reach", obs="graph", gravity_compensation=True), "gn"),
+        (dict(env="walker2d", occlude=["thigh"], block=["foot"]), "mlp"),
+    ],
+)
+def test_the_batched_episodes_are_the_lone_envs_episodes_one_after_another(kwargs, net):
+    """Algorithm 1's N episodes run side by side are the N a lone env seeded alike runs in turn
+    (TorchRL's ``env.rollout``, the oracle): the same starts (goals, reset noise), the same
+    lengths (Walker2d's falls), the same states and actions, in episode order. Float64: a batch
+    of N rounds like a batch of 1 to ~1e-16, which the closed loop keeps far below the check."""
+    env = make_env(**kwargs, seed=11)
+    actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec, hidden=(32, 16))
+    actor = actor.double()
+    lone = sequential_rollouts(env, actor, 4, max_steps=200)
+    batched, _ = rollout_states(kwargs, 11, actor, 4, max_steps=200)
+    ends = lambda td: td["next", "done"].reshape(-1).nonzero().flatten().tolist()  # noqa: E731
+    assert ends(batched) == ends(lone)
+    lengths = set(torch.diff(torch.tensor([-1, *ends(lone)])).tolist())
+    assert lengths == {50} if kwargs["env"] == "fetch_reach" else len(lengths) > 1  # Walker2d falls
+    for key in [k for k in lone.keys(True, True) if lone.get(k).is_floating_point()]:
+        torch.testing.assert_close(batched.get(key), lone.get(key), rtol=1e-9, atol=1e-9, msg=str(key))
+    assert torch.equal(batched["step_count"], lone["step_count"])
 
 
 def test_chunked_explanations_equal_one_pass():

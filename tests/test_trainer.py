@@ -4,10 +4,9 @@ the batched evaluation against :func:`lrprl.lrp.algorithm.rollout_states` of its
 
 import pytest
 import torch
-from helpers import config
+from helpers import config, sequential_rollouts
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from lrprl.lrp.algorithm import rollout_states
 from lrprl.nets.builders import obs_keys
 from lrprl.run import config_hash, plain_config
 from lrprl.sac.loop import Trainer
@@ -72,7 +71,7 @@ def test_the_batched_evaluation_is_each_members_lone_rollout(trainer):
     for k, (m, states) in enumerate(zip(trainer.members, batched)):
         export_policy(trainer.stack.loss, k, m.policy_net)
         m.seed_evaluation()
-        alone = rollout_states(m.eval_env, m.actor, episodes)
+        alone = sequential_rollouts(m.eval_env, m.actor, episodes)
         done = states["next", "done"].squeeze(-1)
         assert int(done.sum()) == episodes and bool(done[-1])
         starts = torch.cat([torch.tensor([0]), torch.nonzero(done).flatten()[:-1] + 1])

@@ -19,6 +19,7 @@ Observation (17): ``[q_j, q̇_j]`` for each arm joint in chain order, then the g
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import os
 from functools import cache
@@ -96,7 +97,13 @@ def _model_xml(gravity_compensation: bool) -> str:
 
 
 def build_model(gravity_compensation: bool = False) -> mujoco.MjModel:
-    """The joint-torque Fetch model (see module docstring)."""
+    """The joint-torque Fetch model (see module docstring): a copy of the one compiled model, as
+    every env owns its model (blocking locks joints in it) and compiling takes ~30 ms."""
+    return copy.deepcopy(_compiled(gravity_compensation))
+
+
+@cache
+def _compiled(gravity_compensation: bool) -> mujoco.MjModel:
     xml = _model_xml(gravity_compensation)
     spec = mujoco.MjSpec.from_string(xml)
     # meshes are referenced relative to the assets folder

@@ -19,6 +19,8 @@ Scores of a relevance matrix ``R[i, c]`` (action i, entity c):
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -43,20 +45,45 @@ class InDtype:
 
 
 @torch.no_grad()
-def rollout_states(env, actor, episodes: int, max_steps: int = 10**7):
-    """States visited by ``episodes`` deterministic episodes, concatenated: a TensorDict ``[T·N]``.
+def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int = 10**7):
+    """States visited by ``episodes`` deterministic episodes, concatenated in episode order (a
+    TensorDict ``[T·N]``), and the entity graph they observe.
+
+    The episodes are those a lone env ``make_env(**kwargs, seed=seed)`` runs one after another
+    (episode j from its j-th reset), run side by side: ``episodes`` copies stepped as one batched
+    env (:func:`lrprl.envs.factory.batch_envs`), copy j reset from the random generator the lone
+    env has before its j-th reset (a reset is the only draw these envs make), so its episode is
+    episode j. One TorchRL step and one policy call per time step for all N episodes, where N
+    sequential rollouts take N (tests/test_lrp_algorithm.py checks them against TorchRL's
+    ``env.rollout``, episode by episode).
 
     The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
     (the env's observations and actions stay float32), so that another CPU's kernels — another
-    summation order in the matmuls — change the actions by ~1e-16 instead of ~1e-7 and the
-    episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
+    summation order in the matmuls, or another batch — change the actions by ~1e-16 instead of
+    ~1e-7 and the episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
+    from lrprl.envs import make_env
+    from lrprl.envs.factory import batch_envs
+
+    lone, copies = make_env(**kwargs, seed=seed), [make_env(**kwargs) for _ in range(episodes)]
+    for env in copies:
+        env.base_env._env.unwrapped.np_random = copy.deepcopy(lone.base_env._env.unwrapped.np_random)
+        lone.base_env._env.reset()
+    lone.close()
+    env = batch_envs(copies, [kwargs] * episodes)
     dtype = next(actor.parameters()).dtype
     policy = actor if dtype == env.action_spec.dtype else InDtype(actor, env.action_spec.dtype)
+    finished = torch.zeros(episodes, dtype=torch.bool)
+    td, steps, recorded = env.reset(), [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        runs = [
-            env.rollout(max_steps=max_steps, policy=policy, break_when_any_done=True) for _ in range(episodes)
-        ]
-    return torch.cat(runs, 0)
+        while not bool(finished.all()) and len(steps) < max_steps:
+            td, following = env.step_and_maybe_reset(policy(td))
+            steps.append(td)
+            recorded.append(~finished)
+            finished |= td["next", "done"].reshape(-1)
+            td = following
+    env.close()
+    trajectory, keep = torch.stack(steps, 1), torch.stack(recorded, 1)
+    return torch.cat([trajectory[j][keep[j]] for j in range(episodes)], 0), env.entity_graph
 
 
 def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
