@@ -180,6 +180,7 @@ def render_episode(
     fps: int = 20,
     rule=None,
     seed_at: str = "mean",
+    gif: tuple[int | None, int] = (None, 1),
 ) -> dict:
     """The episode's video, timeline and log in ``out`` (module docstring): what was written."""
     from lrprl.render_outputs import write_log, write_timeline, write_videos
@@ -206,7 +207,7 @@ def render_episode(
         "return": float(rewards.sum()),
         "action": action,
     }
-    files = write_videos(images, values, rewards, list(graph.entities), out, fps, COLORMAP)
+    files = write_videos(images, values, rewards, list(graph.entities), out, fps, COLORMAP, *gif)
     files.append(
         write_timeline(r, rewards, list(graph.entities), list(graph.action_names), out / "timeline.png", info)
     )

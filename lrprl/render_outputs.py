@@ -31,8 +31,12 @@ def annotate(image: np.ndarray, text: str, cmap_name: str) -> np.ndarray:
     return np.asarray(picture)
 
 
-def write_videos(images, values, rewards, entities, out: Path, fps: int, cmap_name: str) -> list[Path]:
-    """``episode.mp4`` and ``episode.gif``: one frame per step, annotated."""
+def write_videos(
+    images, values, rewards, entities, out: Path, fps: int, cmap_name: str, gif_steps=None, gif_every=1
+) -> list[Path]:
+    """``episode.mp4``: one frame per step, annotated; ``episode.gif``: the same frames of the
+    first ``gif_steps`` steps (all where None), every ``gif_every``-th, in real time; ``still.png``:
+    the GIF's middle frame."""
     import imageio.v3 as iio
 
     returns = np.cumsum(rewards)
@@ -44,10 +48,14 @@ def write_videos(images, values, rewards, entities, out: Path, fps: int, cmap_na
         )
         for t, (img, v) in enumerate(zip(images, values))
     ]
-    mp4, gif = out / "episode.mp4", out / "episode.gif"
+    if gif_every < 1 or (gif_steps is not None and gif_steps < 1):
+        raise ValueError(f"gif_steps={gif_steps}, gif_every={gif_every}: both must be at least 1")
+    mp4, gif, still = out / "episode.mp4", out / "episode.gif", out / "still.png"
     iio.imwrite(mp4, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1)
-    iio.imwrite(gif, np.stack(frames), duration=1000 / fps, loop=0)
-    return [mp4, gif]
+    shown = frames[:gif_steps:gif_every]
+    iio.imwrite(gif, np.stack(shown), duration=1000 * gif_every / fps, loop=0)
+    iio.imwrite(still, shown[len(shown) // 2])
+    return [mp4, gif, still]
 
 
 def write_timeline(r, rewards, entities, actions, path: Path, info: dict) -> Path:

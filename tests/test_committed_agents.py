@@ -34,7 +34,7 @@ def test_committed_agents_explain_again_to_their_committed_relevance(explained, 
     agents = explained.parent / explained.name.removesuffix("_explained")
     assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents  # weights alone, no checkpoints
     assert not list(agents.rglob("checkpoints"))
-    episodes = committed["per_run"][0]["steps"] // 50  # FetchReachJoint: 50 steps an episode
+    episodes = committed["episodes"]
     cmd = [
         os.path.join(os.path.dirname(sys.executable), "lrprl-explain"),
         f"runs=[{agents.relative_to(ROOT)}]",
@@ -53,5 +53,6 @@ def test_committed_agents_explain_again_to_their_committed_relevance(explained, 
         np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
     assert again["reading"] == committed["reading"]
     assert again["seed_agreement"] == committed["seed_agreement"]
-    assert "seeds: goal the top entity" in proc.stdout
-    assert "heatmap: goal the top entity" in proc.stdout
+    anchor = "goal" if "goal" in committed["entities"] else committed["entities"][0]  # Walker2d: torso
+    assert f"seeds: {anchor} the top entity" in proc.stdout
+    assert f"heatmap: {anchor} the top entity" in proc.stdout

@@ -128,9 +128,16 @@ def test_walker2d_renders_too(tmp_path):
     run_dir = tmp_path / "walker"
     train_run(config("env=walker2d", "net=gn", "budget.total_frames=200", "budget.eval_every=200"), run_dir)
     try:
-        info = render_episode(run_dir, tmp_path / "video", action="foot", height=120, width=160)
+        info = render_episode(run_dir, tmp_path / "video", "foot", 120, 160, gif=(7, 3))
     except NoRenderer as e:
         pytest.skip(str(e))
-    frames = iio.imread(tmp_path / "video" / "episode.gif", index=None)
-    assert len(frames) == info["steps"] > 1 and frames.shape[1:3] == (120, 160 + 18)  # + the colour bar
+    assert info["steps"] >= 7
+    video = iio.imread(tmp_path / "video" / "episode.mp4", index=None)
+    assert len(video) == info["steps"] and video.shape[1:3] == (120, 160 + 18)  # + the colour bar
+    gif = iio.imread(tmp_path / "video" / "episode.gif", index=None)  # steps 1, 4, 7, in real time
+    assert len(gif) == 3 and iio.immeta(tmp_path / "video" / "episode.gif")["duration"] == 3 * 1000 / 20
+    still = iio.imread(tmp_path / "video" / "still.png")
+    assert (
+        still.shape == (120, 178, 3) and np.abs(still.astype(int) - video[3].astype(int)).mean() < 8
+    )  # step 4
     assert len(read_log(tmp_path / "video" / "episode.mcap").topic("/relevance/step")) == info["steps"]

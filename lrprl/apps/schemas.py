@@ -75,6 +75,10 @@ class VideoConfig:
     height: int = 240
     width: int = 320
     fps: int = 20
+    gif_steps: int | None = (
+        None  # the GIF (and still.png) from the episode's first gif_steps steps (null: all)
+    )
+    gif_every: int = 1  # every gif_every-th of those steps, played in real time (a smaller GIF)
     rule: RuleConfig = field(default_factory=RuleConfig)
     seed_at: SeedAt = SeedAt.mean
 

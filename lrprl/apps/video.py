@@ -46,8 +46,9 @@ def main(cfg) -> None:
         rule = make_rule(rule.pop("name"), **rule)
         start = time.perf_counter()
         info = render_episode(
-            cfg.run, out, cfg.action, cfg.height, cfg.width, cfg.fps, rule, cfg.seed_at.name
-        )
+            cfg.run, out, cfg.action, cfg.height, cfg.width, cfg.fps, rule, cfg.seed_at.name,
+            gif=(cfg.gif_steps, cfg.gif_every),
+        )  # fmt: skip
     print(
         f"{info['steps']} steps, return {info['return']:.2f}, coloured by {info['action']} ({time.perf_counter() - start:.1f} s)"
     )

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Publish one phase of the Walker2d study into docs/results/walker2d_recipe/ (run from the
+# repository root; the make targets study-walker2d-{explain,evaluate,report} call it after
+# training). Each phase's committed outputs are all the next phase needs:
+#   explain   multirun/converged_walker2d_explanation -> mlp256/seed*/{result.json,actor.pt}, then
+#             lrprl-explain of those agents (20 episodes each, no training) -> mlp256_explained/,
+#             and seed 2 on video, coloured by relevance -> video/ (GIF: its first 300 steps)
+#   evaluate  multirun/converged_walker2d_evaluation -> runs/ (every run's result.json)
+#   report    lrprl-report of runs/ with mlp256_explained/relevance.json -> report/
+set -euo pipefail
+DST=docs/results/walker2d_recipe
+BIN=${BIN:-.venv/bin}
+SRC=${SRC:-multirun/converged_walker2d_explanation}  # or the recipe's own sweep of the same runs
+case "${1:?usage: publish.sh explain|evaluate|report}" in
+explain)
+  for run in "$SRC"/walker2d/mlp/standard/seed*; do
+    test -f "$run/actor.pt" || { echo "$run: not done (no actor.pt)" >&2; exit 1; }
+    mkdir -p "$DST/mlp256/$(basename "$run")"
+    cp "$run/result.json" "$run/actor.pt" "$DST/mlp256/$(basename "$run")/"
+  done
+  "$BIN/lrprl-explain" "runs=[$DST/mlp256]" episodes=20 log_to_runs=false training=false "out=$DST/mlp256_explained"
+  rm -f "$DST/mlp256_explained/relevance.npz"  # the same numbers as relevance.json
+  "$BIN/lrprl-video" "run=$DST/mlp256/seed2" "out=$DST/video" gif_steps=300 gif_every=3 height=200 width=260
+  rm -f "$DST/video/episode.mcap"  # the per-step relevance: lrprl-video makes it again in seconds
+  ;;
+evaluate)
+  SRC=multirun/converged_walker2d_evaluation
+  (cd "$SRC" && find . -name result.json) | while read -r f; do
+    grep -q '"status": "done"' "$SRC/$f" || { echo "$SRC/$f: not done" >&2; exit 1; }
+    mkdir -p "$DST/runs/$(dirname "$f")" && cp "$SRC/$f" "$DST/runs/$f"
+  done
+  ;;
+report)
+  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/mlp256_explained/relevance.json" "out=$DST/report"
+  ;;
+*) echo "usage: publish.sh explain|evaluate|report" >&2; exit 2 ;;
+esac
