@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -122,6 +122,23 @@ study-fetch-reach-adapt: $(STAMP)
 	bash $(RECIPE)/publish.sh adapt
 	@echo "Reports: $(RECIPE)/adaptation_report/{lock,lock_at_zero}/report.md"
 study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report
+
+# The Walker2d study (docs/results/walker2d_recipe/): MLP agents that walk, explained and seen
+# walking (the explanation phase), and the paper's 14 settings on 200-step episodes (the
+# evaluation phase, in two halves by seed); each phase commits its outputs there.
+WALKER := docs/results/walker2d_recipe
+study-walker2d-explain: $(STAMP)     # 3 MLP 256-256 seeds x 300k frames in one pack (~4 h on one core), LRP, video
+	-$(TRAIN) -m +experiment=converged_walker2d_explanation $(LAUNCH)
+	bash $(WALKER)/publish.sh explain
+study-walker2d-evaluate-a: $(STAMP)  # 14 settings x seeds 0-2 x 100k frames of MLP 64-64, 3 packs
+	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=0 ensemble.size=3 $(LAUNCH)
+	bash $(WALKER)/publish.sh evaluate
+study-walker2d-evaluate-b: $(STAMP)  # the same, seeds 3-4
+	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=3 ensemble.size=2 $(LAUNCH)
+	bash $(WALKER)/publish.sh evaluate
+study-walker2d-report: $(STAMP)      # the report of the committed runs and relevance (seconds)
+	bash $(WALKER)/publish.sh report
+	@echo "Report: $(WALKER)/report/report.md"
 
 # The first FetchReach study at laptop scale (#12, docs/results/fetch_reach_laptop/: agents that
 # do not yet reach): about 2 hours on 2 cores.
