@@ -19,6 +19,7 @@ from lrprl.sweep import job_overrides
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths
 RECIPE = Path("docs/results/fetch_reach_recipe")
+WALKER = Path("docs/results/walker2d_recipe")
 FAITH = [RECIPE / f"{net}_faithfulness" / "faithfulness.json" for net in ("gn", "mlp")]
 
 
@@ -90,6 +91,21 @@ def test_the_converged_explanation_phase_is_the_committed_agents_config():
     assert sorted(p.name for p in (ROOT / RECIPE / "gn").glob("seed*")) == [f"seed{s}" for s in range(10)]
     for member in members:
         committed = json.loads((ROOT / RECIPE / "gn" / f"seed{member['seed']}" / "result.json").read_text())
+        member = member | {"sweep_name": committed["config"]["sweep_name"]}
+        assert config_hash(member) == committed["config_hash"], member["seed"]
+
+
+@pytest.mark.fast
+def test_the_walker2d_explanation_phase_is_the_committed_agents_config():
+    """converged_walker2d_explanation trains what docs/results/walker2d_recipe/mlp256/ holds (the
+    recipe's candidate 1, trained under the recipe's sweep name): 3 seeds, the same configs."""
+    members = [m for job in jobs("converged_walker2d_explanation") for m in member_configs(job)]
+    assert sorted(m["seed"] for m in members) == [0, 1, 2]
+    for member in members:
+        committed = json.loads(
+            (ROOT / WALKER / "mlp256" / f"seed{member['seed']}" / "result.json").read_text()
+        )
+        assert committed["status"] == "done" and committed["config"]["env"]["max_episode_steps"] is None
         member = member | {"sweep_name": committed["config"]["sweep_name"]}
         assert config_hash(member) == committed["config_hash"], member["seed"]
 

@@ -4,7 +4,7 @@
 # training). Each phase's committed outputs are all the next phase needs:
 #   explain   multirun/converged_walker2d_explanation -> mlp256/seed*/{result.json,actor.pt}, then
 #             lrprl-explain of those agents (20 episodes each, no training) -> mlp256_explained/,
-#             and seed 2 on video, coloured by relevance -> video/ (GIF: its first 300 steps)
+#             and seed 2 on video, coloured by relevance -> video/ (GIF: every 4th of its first 200 steps)
 #   evaluate  multirun/converged_walker2d_evaluation -> runs/ (every run's result.json)
 #   report    lrprl-report of runs/ with mlp256_explained/relevance.json -> report/
 set -euo pipefail
@@ -20,7 +20,7 @@ explain)
   done
   "$BIN/lrprl-explain" "runs=[$DST/mlp256]" episodes=20 log_to_runs=false training=false "out=$DST/mlp256_explained"
   rm -f "$DST/mlp256_explained/relevance.npz"  # the same numbers as relevance.json
-  "$BIN/lrprl-video" "run=$DST/mlp256/seed2" "out=$DST/video" gif_steps=300 gif_every=3 height=200 width=260
+  "$BIN/lrprl-video" "run=$DST/mlp256/seed2" "out=$DST/video" gif_steps=200 gif_every=4 height=150 width=200
   rm -f "$DST/video/episode.mcap"  # the per-step relevance: lrprl-video makes it again in seconds
   ;;
 evaluate)
