@@ -101,9 +101,10 @@ def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
     sweep = tmp_path / "sweep"
     cmd = [
         f"{BIN}/lrprl-train", "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
-        "env.gravity_compensation=false", "budget.total_frames=400", "seed=0", "ensemble.size=2", "setting=block:elbow_flex,block:shoulder_pan,block:wrist_flex",
+        "env.gravity_compensation=false", "budget.total_frames=400", "seed=0", "ensemble.size=2",
+        "ensemble.settings=[block:elbow_flex,block:shoulder_pan,block:wrist_flex]", "setting=${ensemble.settings.0}",
         f"init_from={sources},null", f"hydra.sweep.dir={sweep}",
-    ]  # fmt: skip
+    ]  # fmt: skip  (2 jobs, adapted and from scratch, each a pack of 3 faults x 2 seeds)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert len(list((sweep / "adapted").rglob("result.json"))) == 6
