@@ -98,13 +98,13 @@ def test_a_missing_or_incompatible_source_is_refused_before_anything_is_written(
 
 
 def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
-    sweep = tmp_path / "sweep"
+    sweep = tmp_path / "sweep"  # 2 jobs, adapted and from scratch, each a pack of 3 faults x 2 seeds
     cmd = [
         f"{BIN}/lrprl-train", "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
         "env.gravity_compensation=false", "budget.total_frames=400", "seed=0", "ensemble.size=2",
         "ensemble.settings=[block:elbow_flex,block:shoulder_pan,block:wrist_flex]", "setting=${ensemble.settings.0}",
         f"init_from={sources},null", f"hydra.sweep.dir={sweep}",
-    ]  # fmt: skip  (2 jobs, adapted and from scratch, each a pack of 3 faults x 2 seeds)
+    ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert len(list((sweep / "adapted").rglob("result.json"))) == 6
