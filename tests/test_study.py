@@ -1,5 +1,6 @@
-"""The committed FetchReachJoint studies: the laptop study (docs/results/fetch_reach_laptop/, #12)
-and the converged one (docs/results/fetch_reach_recipe/, #19, its three phases committed apart):
+"""The committed studies: the FetchReachJoint laptop study (docs/results/fetch_reach_laptop/, #12),
+the converged one (docs/results/fetch_reach_recipe/, #19, its phases committed apart) and the
+Walker2d one (docs/results/walker2d_recipe/):
 their experiments compose and validate, and each committed report is what lrprl-report makes of
 the committed runs and relevance."""
 
@@ -40,6 +41,13 @@ STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder,
         RECIPE / "report",
         160,
     ),
+    "walker2d": (
+        [WALKER / "runs"],
+        WALKER / "mlp256_explained" / "relevance.json",
+        [],
+        WALKER / "report",
+        42,
+    ),
     "lock_at_zero": (
         [RECIPE / "runs/fetch_reach/mlp/standard", RECIPE / "lock_at_zero"],
         None,
@@ -60,9 +68,11 @@ STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder,
 }
 
 
-def jobs(experiment: str) -> list[dict]:
+def jobs(experiment: str, *overrides) -> list[dict]:
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        sweep = compose("train", overrides=[f"+experiment={experiment}"], return_hydra_config=True)
+        sweep = compose(
+            "train", overrides=[f"+experiment={experiment}", *overrides], return_hydra_config=True
+        )
         return [plain_config(compose("train", overrides=job)) for job in job_overrides(sweep)]
 
 
@@ -108,6 +118,23 @@ def test_the_walker2d_explanation_phase_is_the_committed_agents_config():
         assert committed["status"] == "done" and committed["config"]["env"]["max_episode_steps"] is None
         member = member | {"sweep_name": committed["config"]["sweep_name"]}
         assert config_hash(member) == committed["config_hash"], member["seed"]
+
+
+@pytest.mark.fast
+def test_the_walker2d_evaluation_is_14_settings_by_5_seeds_in_shape_packs_and_two_halves():
+    """converged_walker2d_evaluation: 70 runs on 200-step episodes in 3 packs of one network shape;
+    its two halves (the make targets' seed / ensemble.size overrides) split the seeds 0-2 / 3-4."""
+    evaluation = jobs("converged_walker2d_evaluation")
+    assert [len(member_configs(j)) for j in evaluation] == [35, 5, 30]
+    runs = {(m["setting"], m["seed"]) for j in evaluation for m in check_job(j)}
+    assert len(runs) == 70 and {seed for _, seed in runs} == set(range(5))
+    for overrides, seeds in ((["hydra.sweeper.params.seed=0", "ensemble.size=3"], {0, 1, 2}),
+                             (["hydra.sweeper.params.seed=3", "ensemble.size=2"], {3, 4})):  # fmt: skip
+        half = jobs("converged_walker2d_evaluation", *overrides)
+        members = [m for j in half for m in check_job(j)]
+        assert {m["seed"] for m in members} == seeds and len(members) == 14 * len(seeds)
+        assert {m["env"]["max_episode_steps"] for m in members} == {200}
+        assert {config_hash(m) for m in members} <= {config_hash(m) for j in evaluation for m in check_job(j)}
 
 
 @pytest.mark.fast
