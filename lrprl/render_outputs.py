@@ -35,8 +35,8 @@ def write_videos(
     images, values, rewards, entities, out: Path, fps: int, cmap_name: str, gif_steps=None, gif_every=1
 ) -> list[Path]:
     """``episode.mp4``: one frame per step, annotated; ``episode.gif``: the same frames of the
-    first ``gif_steps`` steps (all where None), every ``gif_every``-th, in real time; ``still.png``:
-    the GIF's middle frame."""
+    first ``gif_steps`` steps (all where None), every ``gif_every``-th, at the MP4's pace;
+    ``still.png``: the GIF's middle frame."""
     import imageio.v3 as iio
 
     returns = np.cumsum(rewards)
@@ -48,8 +48,6 @@ def write_videos(
         )
         for t, (img, v) in enumerate(zip(images, values))
     ]
-    if gif_every < 1 or (gif_steps is not None and gif_steps < 1):
-        raise ValueError(f"gif_steps={gif_steps}, gif_every={gif_every}: both must be at least 1")
     mp4, gif, still = out / "episode.mp4", out / "episode.gif", out / "still.png"
     iio.imwrite(mp4, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1)
     shown = frames[:gif_steps:gif_every]

@@ -114,6 +114,7 @@ def test_a_bad_action_or_run_is_one_line(occluded_run, tmp_path):
         ([f"run={occluded_run}", "action=tail"], "unknown action 'tail'; valid: all, shoulder_pan"),
         ([f"run={tmp_path}/nowhere"], "no trained run there"),
         ([], "usage: lrprl-video run=DIR"),
+        ([f"run={occluded_run}", "gif_every=0"], "gif_steps=None, gif_every=0: both must be at least 1"),
     ):
         proc = subprocess.run(
             [VIDEO, *args, f"out={tmp_path}/v"], capture_output=True, text=True, timeout=300
@@ -134,7 +135,7 @@ def test_walker2d_renders_too(tmp_path):
     assert info["steps"] >= 7
     video = iio.imread(tmp_path / "video" / "episode.mp4", index=None)
     assert len(video) == info["steps"] and video.shape[1:3] == (120, 160 + 18)  # + the colour bar
-    gif = iio.imread(tmp_path / "video" / "episode.gif", index=None)  # steps 1, 4, 7, in real time
+    gif = iio.imread(tmp_path / "video" / "episode.gif", index=None)  # steps 1, 4, 7, at the MP4's pace
     assert len(gif) == 3 and iio.immeta(tmp_path / "video" / "episode.gif")["duration"] == 3 * 1000 / 20
     still = iio.imread(tmp_path / "video" / "still.png")
     assert (

@@ -78,7 +78,7 @@ class VideoConfig:
     gif_steps: int | None = (
         None  # the GIF (and still.png) from the episode's first gif_steps steps (null: all)
     )
-    gif_every: int = 1  # every gif_every-th of those steps, played in real time (a smaller GIF)
+    gif_every: int = 1  # every gif_every-th of those steps, at the MP4's pace (a smaller GIF)
     rule: RuleConfig = field(default_factory=RuleConfig)
     seed_at: SeedAt = SeedAt.mean
 

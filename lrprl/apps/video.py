@@ -36,6 +36,8 @@ def main(cfg) -> None:
             raise ValueError(
                 f"run={cfg.run}: the run is {result.get('status')}, not done; relaunch it to finish it"
             )
+        if cfg.gif_every < 1 or (cfg.gif_steps is not None and cfg.gif_steps < 1):
+            raise ValueError(f"gif_steps={cfg.gif_steps}, gif_every={cfg.gif_every}: both must be at least 1")
         out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
     from lrprl.checkpoint import CheckpointError
     from lrprl.lrp import make_rule

@@ -11,7 +11,7 @@ run: null
 action: all      # all (Σ over actions of |R|) | an action's name
 out: null        # default: <run>/video
 gif_steps: null  # the GIF and still.png from the first N steps (null: the whole episode; the MP4 has all)
-gif_every: 1     # every k-th of those steps, in real time (a GIF small enough for a README)
+gif_every: 1     # every k-th of those steps, at the MP4's pace (a GIF small enough for a README)
 seed_at: mean    # relevance starts at the mean μ (authors) | action
 
 hydra:   # lrprl writes only into `out`: nothing is created before the inputs are checked

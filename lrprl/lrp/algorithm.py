@@ -54,7 +54,7 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
     env (:func:`lrprl.envs.factory.batch_envs`), copy j reset from the random generator the lone
     env has before its j-th reset (a reset is the only draw these envs make), so its episode is
     episode j. One TorchRL step and one policy call per time step for all N episodes, where N
-    sequential rollouts take N (tests/test_lrp_algorithm.py checks them against TorchRL's
+    sequential rollouts take N (tests/test_lrp.py checks them against TorchRL's
     ``env.rollout``, episode by episode).
 
     The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
