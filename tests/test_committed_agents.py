@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lrprl.analysis.heatmap_reading import anchor_of
+
 ROOT = Path(__file__).resolve().parents[1]
 EXPLAINED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_explained/relevance.json"))
 
@@ -53,6 +55,6 @@ def test_committed_agents_explain_again_to_their_committed_relevance(explained, 
         np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
     assert again["reading"] == committed["reading"]
     assert again["seed_agreement"] == committed["seed_agreement"]
-    anchor = "goal" if "goal" in committed["entities"] else committed["entities"][0]  # Walker2d: torso
+    anchor = anchor_of(committed["entities"])  # the goal, or Walker2d's torso
     assert f"seeds: {anchor} the top entity" in proc.stdout
     assert f"heatmap: {anchor} the top entity" in proc.stdout
