@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import re
 import typing
 from dataclasses import dataclass, field
 from enum import Enum
@@ -195,17 +196,15 @@ def check_one_shape(configs: list[dict]) -> None:
 
 def resolve_device(name: str):
     """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N`` as a ``torch.device``; a
-    ``ValueError`` for a device this machine does not have."""
+    ``ValueError`` for a device this machine does not have (a name that is none of these is
+    refused before torch loads)."""
+    if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", name):
+        raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N")
     import torch
 
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(name)
-    except RuntimeError:
-        raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N") from None
-    if device.type not in ("cpu", "cuda"):
-        raise ValueError(f"unsupported device {name!r}; valid: auto, cpu, cuda, cuda:N")
+    device = torch.device(name)
     if device.type == "cuda" and (device.index or 0) >= torch.cuda.device_count():
         raise ValueError(f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)")
     return device

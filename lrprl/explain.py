@@ -35,7 +35,7 @@ from lrprl.lrp.algorithm import (
 )
 from lrprl.mcap_log import read_log, rewrite_log
 from lrprl.nets.builders import build_actor
-from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, done_runs, find_runs, read_result
+from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, done_runs, find_runs, policy_problem, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
 
@@ -49,8 +49,9 @@ def load_policy(run_dir: Path, device="cpu"):
         raise ValueError(f"{run_dir}: no readable {RESULT}")
     config = result["config"]
     ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
-    if ckpt is None and not (Path(run_dir) / POLICY).is_file():
-        raise ValueError(f"{run_dir}: no checkpoint and no {POLICY}")
+    problem = policy_problem(run_dir) if ckpt is None else None
+    if problem:
+        raise checkpoint.CheckpointError(problem)
     env = make_env(**env_kwargs(config))
     net = config["net"]
     actor = build_actor(
@@ -63,8 +64,9 @@ def load_policy(run_dir: Path, device="cpu"):
             actor.load_state_dict(torch.load(path, weights_only=True))
         except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as e:
             size = path.stat().st_size
-            what = "empty" if size == 0 else f"{size} bytes: truncated, or not a policy of this run"
-            raise checkpoint.CheckpointError(f"{path} is unreadable ({what}): {e}") from None
+            raise checkpoint.CheckpointError(
+                f"{path} is unreadable ({size} bytes: truncated, or not a policy of this run): {e}"
+            ) from None
         return actor.to(device), config, int(result["frames"])
     saved = checkpoint.load_state(ckpt)
     if "actor" in saved:

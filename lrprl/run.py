@@ -27,6 +27,7 @@ import os
 import re
 import socket
 import time
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -277,6 +278,37 @@ def done_runs(paths, skipped: list):
             skipped.append({"run_dir": str(run_dir), "reason": f"status {status}"})
             continue
         yield run_dir
+
+
+def policy_problem(run_dir) -> str | None:
+    """Why a run has no policy to load, told without torch; None where it may load. A run with
+    checkpoints loads its newest readable one; one without needs ``actor.pt``, the zip archive
+    that ``torch.save`` writes: an empty or cut file is not one."""
+    run_dir = Path(run_dir)
+    if has_checkpoints(run_dir):
+        return None
+    path = run_dir / POLICY
+    if not path.is_file():
+        return f"{run_dir}: no checkpoint and no {POLICY}"
+    size = path.stat().st_size
+    if size == 0 or not zipfile.is_zipfile(path):
+        what = "empty" if size == 0 else f"{size} bytes: truncated, or not a policy of this run"
+        return f"{path} is unreadable ({what})"
+    return None
+
+
+def runs_with_policies(paths) -> tuple[list[Path], list[dict]]:
+    """``(runs, skipped)``: the done runs at or below ``paths`` whose policy may load (checked
+    without torch: what ``lrprl-explain``, ``lrprl-faithfulness`` and ``lrprl-video`` refuse in one
+    line before their heavy imports), and each other run found with the reason."""
+    runs, skipped = [], []
+    for run_dir in done_runs(paths, skipped):
+        problem = policy_problem(run_dir)
+        if problem:
+            skipped.append({"run_dir": str(run_dir), "reason": problem})
+        else:
+            runs.append(run_dir)
+    return runs, skipped
 
 
 def find_runs(paths) -> list[Path]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from collections import Counter
 from pathlib import Path
 
 from lrprl.run import RESULT, find_runs, launched_config, mismatch, read_result, started_runs
@@ -67,6 +68,26 @@ def collect(sweeps) -> list[dict]:
                 rows.append(_row_from_config(run_dir, config, "missing", missing))
             except Exception as e:  # any damage: reported in the row
                 rows.append({"run_dir": str(run_dir), "status": "unreadable", "error": str(e)})
+    return rows
+
+
+def reportable(sweeps, alpha: float = 0.05) -> list[dict]:
+    """:func:`collect`'s rows, refused in one line (``ValueError``) where a report could not be
+    made: a significance level outside (0, 1), no run at all, or no run done. Light (no numpy,
+    no statistics): ``lrprl-report`` checks its inputs with it before its heavy imports."""
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha={alpha}: the significance level must be in (0, 1)")
+    rows = collect(sweeps)
+    if not rows:
+        raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
+    if not any(r["status"] == "done" for r in rows):
+        statuses = Counter(r["status"] for r in rows)
+        first = next((r for r in rows if r.get("error")), rows[0])
+        raise ValueError(
+            f"nothing to report under {', '.join(map(str, sweeps))}: no run is done "
+            f"({', '.join(f'{n} {s}' for s, n in sorted(statuses.items()))}; e.g. {first['run_dir']}: "
+            f"{first.get('error') or first['status']})"
+        )
     return rows
 
 

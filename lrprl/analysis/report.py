@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from lrprl.analysis import adaptation, adaptation_report, faithfulness_report, stats
-from lrprl.analysis.collect import collect, write_csv
+from lrprl.analysis.collect import reportable, write_csv
 from lrprl.analysis.figures import evaluation_figure
 from lrprl.analysis.sections import CORRECTION_NAMES, explanation_section, group_section
 from lrprl.run import env_folder
@@ -128,19 +128,7 @@ def report(
     ``faithfulness_paths`` (lrprl-faithfulness ``faithfulness.json`` files) their test-time sections."""
     if correction not in stats.CORRECTIONS:
         raise ValueError(f"unknown correction {correction!r}; valid: {', '.join(stats.CORRECTIONS)}")
-    if not 0 < alpha < 1:
-        raise ValueError(f"alpha={alpha}: the significance level must be in (0, 1)")
-    rows = collect(sweeps)
-    if not rows:
-        raise ValueError(f"no runs under {', '.join(map(str, sweeps))}")
-    if not any(r["status"] == "done" for r in rows):
-        statuses = Counter(r["status"] for r in rows)
-        first = next(r for r in rows if r.get("error")) if any(r.get("error") for r in rows) else rows[0]
-        raise ValueError(
-            f"nothing to report under {', '.join(map(str, sweeps))}: no run is done "
-            f"({', '.join(f'{n} {s}' for s, n in sorted(statuses.items()))}; e.g. {first['run_dir']}: "
-            f"{first.get('error') or first['status']})"
-        )
+    rows = reportable(sweeps, alpha)
     relevance = _read_relevance(relevance_path, {r.get("env") for r in rows}) if relevance_path else None
     test_time = [_read_faithfulness(p) for p in faithfulness_paths]
     out = Path(out)

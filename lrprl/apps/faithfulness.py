@@ -8,14 +8,14 @@ from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import check_keys
-from lrprl.run import plain_config
+from lrprl.run import plain_config, runs_with_policies
 
 register()
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="faithfulness")
 def main(cfg) -> None:
-    with one_line_errors("lrprl-faithfulness", (ValueError,)):
+    with one_line_errors("lrprl-faithfulness", (ValueError, FileNotFoundError)):
         check_keys(plain_config(cfg), FaithfulnessConfig)  # before torch loads
         out = check_output_dir(faithfulness_dir(cfg.out, cfg.runs), "out")
         for name in ("episodes", "pool"):
@@ -27,6 +27,9 @@ def main(cfg) -> None:
             )
         if not cfg.methods or not cfg.references:
             raise ValueError("methods and references must each name at least one")
+        runs, skipped = runs_with_policies(cfg.runs)  # found, done, with a policy: still before torch
+        if not runs:
+            raise ValueError(f"no explainable run under {list(cfg.runs)}: {skipped}")
     import torch
 
     from lrprl.checkpoint import CheckpointError

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hydra
 
+from lrprl.analysis.collect import reportable
 from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import ReportConfig, report_dir
 from lrprl.apps.train import CONF_DIR
@@ -15,9 +16,10 @@ register()
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="report")
 def main(cfg) -> None:
-    with one_line_errors("lrprl-report", (ValueError,)):
+    with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):  # before numpy, scipy, matplotlib
         check_keys(plain_config(cfg), ReportConfig)
         out = check_output_dir(report_dir(cfg.out, cfg.sweeps), "out")
+        reportable(list(cfg.sweeps), cfg.alpha)
     from lrprl.analysis.report import report
 
     with one_line_errors("lrprl-report", (ValueError, FileNotFoundError)):

@@ -18,7 +18,7 @@ from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
 from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
 from lrprl.config import check_keys  # noqa: E402
-from lrprl.run import plain_config, read_result  # noqa: E402
+from lrprl.run import plain_config, policy_problem, read_result  # noqa: E402
 
 register()
 
@@ -36,6 +36,9 @@ def main(cfg) -> None:
             raise ValueError(
                 f"run={cfg.run}: the run is {result.get('status')}, not done; relaunch it to finish it"
             )
+        problem = policy_problem(cfg.run)
+        if problem:
+            raise ValueError(f"run={cfg.run}: {problem}")
         if cfg.gif_every < 1 or (cfg.gif_steps is not None and cfg.gif_steps < 1):
             raise ValueError(f"gif_steps={cfg.gif_steps}, gif_every={cfg.gif_every}: both must be at least 1")
         out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
