@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -136,6 +136,8 @@ study-walker2d-evaluate-a: $(STAMP)  # 14 settings x seeds 0-2 x 100k frames of 
 study-walker2d-evaluate-b: $(STAMP)  # the same, seeds 3-4
 	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=3 ensemble.size=2 $(LAUNCH)
 	bash $(WALKER)/publish.sh evaluate
+study-walker2d-faithfulness: $(STAMP)  # test-time faithfulness of the explained agents (no training)
+	bash $(WALKER)/publish.sh faithfulness
 study-walker2d-report: $(STAMP)      # the report of the committed runs and relevance (seconds)
 	bash $(WALKER)/publish.sh report
 	@echo "Report: $(WALKER)/report/report.md"

@@ -6,12 +6,14 @@
 #             lrprl-explain of those agents (20 episodes each, no training) -> mlp256_explained/,
 #             and seed 2 on video, coloured by relevance -> video/ (GIF: every 4th of its first 200 steps)
 #   evaluate  multirun/converged_walker2d_evaluation -> runs/ (every run's result.json)
-#   report    lrprl-report of runs/ with mlp256_explained/relevance.json -> report/
+#   faithfulness  lrprl-faithfulness of the explained agents (no training) -> mlp256_faithfulness/
+#   report    lrprl-report of runs/ with mlp256_explained/relevance.json and
+#             mlp256_faithfulness/faithfulness.json -> report/
 set -euo pipefail
 DST=docs/results/walker2d_recipe
 BIN=${BIN:-.venv/bin}
 SRC=${SRC:-multirun/converged_walker2d_explanation}  # or the recipe's own sweep of the same runs
-case "${1:?usage: publish.sh explain|evaluate|report}" in
+case "${1:?usage: publish.sh explain|evaluate|faithfulness|report}" in
 explain)
   for run in "$SRC"/walker2d/mlp/standard/seed*; do
     test -f "$run/actor.pt" || { echo "$run: not done (no actor.pt)" >&2; exit 1; }
@@ -30,8 +32,12 @@ evaluate)
     mkdir -p "$DST/runs/$(dirname "$f")" && cp "$SRC/$f" "$DST/runs/$f"
   done
   ;;
-report)
-  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/mlp256_explained/relevance.json" "out=$DST/report"
+faithfulness)
+  "$BIN/lrprl-faithfulness" "runs=[$DST/mlp256]" torch_threads=1 "out=$DST/mlp256_faithfulness"
   ;;
-*) echo "usage: publish.sh explain|evaluate|report" >&2; exit 2 ;;
+report)
+  "$BIN/lrprl-report" "sweeps=[$DST/runs]" "relevance=$DST/mlp256_explained/relevance.json" \
+    "faithfulness=[$DST/mlp256_faithfulness/faithfulness.json]" "out=$DST/report"
+  ;;
+*) echo "usage: publish.sh explain|evaluate|faithfulness|report" >&2; exit 2 ;;
 esac
