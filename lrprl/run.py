@@ -200,6 +200,20 @@ def check(run_dir, chash: str) -> dict | None:
     return previous
 
 
+def done_results(job_dir, config: dict, members: list[dict]) -> dict | None:
+    """``{run directory: result}`` when every run of the job (``members``,
+    :func:`lrprl.config.member_configs`) is done with its own config — nothing to train, told
+    without torch (a relaunched sweep's finished jobs end in well under a second) — else None.
+    A directory holding another config is :class:`RunDirConflict`, as for training."""
+    results = {}
+    for member, run_dir in zip(members, member_dirs(Path(job_dir), config, members).values()):
+        previous = check(run_dir, config_hash(member))
+        if not previous or previous.get("status") != "done":
+            return None
+        results[run_dir] = previous
+    return results
+
+
 def launched_config(run_dir) -> dict:
     """The config Hydra launched in ``run_dir`` (``.hydra/config.yaml``), interpolations resolved
     (Hydra stores it unresolved, e.g. ``setting: ${ensemble.settings.0}``) where they can be."""

@@ -44,9 +44,9 @@ STUDIES = {  # study: (sweeps, relevance, test-time faithfulness, report folder,
     "walker2d": (
         [WALKER / "runs"],
         WALKER / "mlp256_explained" / "relevance.json",
-        [],
+        [WALKER / "mlp256_faithfulness" / "faithfulness.json"],
         WALKER / "report",
-        42,
+        70,
     ),
     "lock_at_zero": (
         [RECIPE / "runs/fetch_reach/mlp/standard", RECIPE / "lock_at_zero"],

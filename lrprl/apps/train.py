@@ -32,18 +32,25 @@ def threads_per_job(hydra_cfg) -> int:
 def main(cfg) -> float:
     hydra_cfg = HydraConfig.get()
     multirun = hydra_cfg.mode.name == "MULTIRUN"
-    import torch  # (the config was checked before Hydra wrote anything: lrprl.sweep.ValidateLaunch)
+    # (the config was checked before Hydra wrote anything: lrprl.sweep.ValidateLaunch)
+    from lrprl.config import member_configs
+    from lrprl.run import RunDirConflict, RunLocked, done_results, plain_config
 
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.explain import during_training
-    from lrprl.run import RunDirConflict, RunLocked
-    from lrprl.sac import train_job
+    with one_line_errors("lrprl-train", (ValueError, RunDirConflict), reraise=multirun):
+        config = plain_config(cfg)
+        results = done_results(hydra_cfg.runtime.output_dir, config, member_configs(config))
+    if results is None:  # something to train
+        import torch
 
-    if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
-        torch.set_num_threads(threads_per_job(hydra_cfg))
-    errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
-    with one_line_errors("lrprl-train", errors, reraise=multirun):
-        results = train_job(cfg, hydra_cfg.runtime.output_dir, on_eval_of=during_training)
+        from lrprl.checkpoint import CheckpointError
+        from lrprl.explain import during_training
+        from lrprl.sac import train_job
+
+        if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):
+            torch.set_num_threads(threads_per_job(hydra_cfg))
+        errors = (ValueError, RunDirConflict, RunLocked, CheckpointError)
+        with one_line_errors("lrprl-train", errors, reraise=multirun):
+            results = train_job(cfg, hydra_cfg.runtime.output_dir, on_eval_of=during_training)
     finals = []
     for run_dir, result in results.items():
         final = result["final_performance"]
