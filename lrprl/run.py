@@ -311,18 +311,17 @@ def policy_problem(run_dir) -> str | None:
     return None
 
 
-def runs_with_policies(paths) -> tuple[list[Path], list[dict]]:
-    """``(runs, skipped)``: the done runs at or below ``paths`` whose policy may load (checked
-    without torch: what ``lrprl-explain``, ``lrprl-faithfulness`` and ``lrprl-video`` refuse in one
-    line before their heavy imports), and each other run found with the reason."""
-    runs, skipped = [], []
+def check_explainable(paths) -> None:
+    """A ``ValueError`` unless some run at or below ``paths`` is done with a policy that may load
+    (:func:`policy_problem`), naming why each run found is not; told without torch: what
+    ``lrprl-explain`` and ``lrprl-faithfulness`` refuse in one line before their heavy imports."""
+    skipped = []
     for run_dir in done_runs(paths, skipped):
         problem = policy_problem(run_dir)
-        if problem:
-            skipped.append({"run_dir": str(run_dir), "reason": problem})
-        else:
-            runs.append(run_dir)
-    return runs, skipped
+        if not problem:
+            return
+        skipped.append({"run_dir": str(run_dir), "reason": problem})
+    raise ValueError(f"no explainable run under {list(map(str, paths))}: {skipped}")
 
 
 def find_runs(paths) -> list[Path]:

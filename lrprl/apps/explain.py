@@ -9,7 +9,7 @@ from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import ExplainConfig, explain_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import check_keys
-from lrprl.run import plain_config, runs_with_policies
+from lrprl.run import check_explainable, plain_config
 
 register()
 
@@ -19,9 +19,7 @@ def main(cfg) -> None:
     with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError)):
         check_keys(plain_config(cfg), ExplainConfig)  # before torch loads
         out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
-        runs, skipped = runs_with_policies(cfg.runs)  # found, done, with a policy: still before torch
-        if not runs:
-            raise ValueError(f"no explainable run under {list(cfg.runs)}: {skipped}")
+        check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
     from lrprl.analysis.heatmap_reading import describe, describe_counts

@@ -8,7 +8,7 @@ from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.config import check_keys
-from lrprl.run import plain_config, runs_with_policies
+from lrprl.run import check_explainable, plain_config
 
 register()
 
@@ -27,9 +27,7 @@ def main(cfg) -> None:
             )
         if not cfg.methods or not cfg.references:
             raise ValueError("methods and references must each name at least one")
-        runs, skipped = runs_with_policies(cfg.runs)  # found, done, with a policy: still before torch
-        if not runs:
-            raise ValueError(f"no explainable run under {list(cfg.runs)}: {skipped}")
+        check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
     from lrprl.checkpoint import CheckpointError
