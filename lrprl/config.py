@@ -194,20 +194,31 @@ def check_one_shape(configs: list[dict]) -> None:
         )
 
 
-def resolve_device(name: str):
-    """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N`` as a ``torch.device``; a
-    ``ValueError`` for a device this machine does not have (a name that is none of these is
-    refused before torch loads)."""
+def check_device(name: str) -> None:
+    """A ``ValueError`` for a device this machine does not have: a name other than ``auto``,
+    ``cpu``, ``cuda`` or ``cuda:N`` (told without torch), or a CUDA device beyond its count
+    (torch loads to count them)."""
     if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", name):
         raise ValueError(f"unknown device {name!r}; valid: auto, cpu, cuda, cuda:N")
+    if name.startswith("cuda"):
+        import torch
+
+        index = int(name.partition(":")[2] or 0)
+        if index >= torch.cuda.device_count():
+            raise ValueError(
+                f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)"
+            )
+
+
+def resolve_device(name: str):
+    """``auto`` (CUDA where present), ``cpu``, ``cuda`` or ``cuda:N`` as a ``torch.device``
+    (:func:`check_device` first)."""
+    check_device(name)
     import torch
 
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    device = torch.device(name)
-    if device.type == "cuda" and (device.index or 0) >= torch.cuda.device_count():
-        raise ValueError(f"device {name!r} is not available here ({torch.cuda.device_count()} CUDA devices)")
-    return device
+    return torch.device(name)
 
 
 def check_job(config: dict) -> list[dict]:

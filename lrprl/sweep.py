@@ -72,7 +72,7 @@ def job_config(config) -> dict:
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
         from lrprl.apps import check_output_dir
-        from lrprl.config import check_job, resolve_device
+        from lrprl.config import check_device, check_job
         from lrprl.run import RunDirConflict, check, config_hash, member_dirs
 
         try:
@@ -81,7 +81,7 @@ class ValidateLaunch(Callback):
             runs = check_job(job)
             for run, run_dir in zip(runs, member_dirs(job_dir, job, runs).values()):
                 check(run_dir, config_hash(run))
-            resolve_device(job["device"])  # (loads torch: last, after every check that does not)
+            check_device(job["device"])  # (a CUDA index loads torch: last, after every check that does not)
         except (ValueError, RunDirConflict) as e:
             raise SystemExit(f"lrprl-train: {e}") from None
 

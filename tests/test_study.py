@@ -121,6 +121,19 @@ def test_the_walker2d_explanation_phase_is_the_committed_agents_config():
 
 
 @pytest.mark.fast
+def test_the_walker2d_gn_run_is_the_committed_gn_agents_config():
+    """walker2d_gn_explanation trains what docs/results/walker2d_recipe/gn64/ holds (trained under
+    the recipe's sweep name): 3 GN 64/32 seeds, the same configs."""
+    members = [m for job in jobs("walker2d_gn_explanation") for m in member_configs(job)]
+    assert sorted(m["seed"] for m in members) == [0, 1, 2]
+    for member in members:
+        committed = json.loads((ROOT / WALKER / "gn64" / f"seed{member['seed']}" / "result.json").read_text())
+        assert committed["status"] == "done" and committed["config"]["net"]["kind"] == "gn"
+        member = member | {"sweep_name": committed["config"]["sweep_name"]}
+        assert config_hash(member) == committed["config_hash"], member["seed"]
+
+
+@pytest.mark.fast
 def test_the_walker2d_evaluation_is_14_settings_by_5_seeds_in_shape_packs_and_two_halves():
     """converged_walker2d_evaluation: 70 runs on 200-step episodes in 3 packs of one network shape;
     its two halves (the make targets' seed / ensemble.size overrides) split the seeds 0-2 / 3-4."""

@@ -6,7 +6,7 @@ import time
 
 import pytest
 import torch
-from helpers import config, train_cli, train_run
+from helpers import TINY, config, train_cli, train_run
 
 from lrprl import checkpoint
 from lrprl.mcap_log import read_log
@@ -158,6 +158,22 @@ def test_bad_overrides_fail_before_training(tmp_path, override, message):
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode != 0 and message in out, out
     assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_relaunch_of_a_done_run_answers_without_loading_torch(tmp_path):
+    import subprocess
+    import sys
+
+    done = train_run(config("env=fetch_reach", "net=mlp"), tmp_path)
+    argv = ["lrprl-train", *TINY, "env=fetch_reach", "net=mlp", f"hydra.run.dir={tmp_path}"]
+    code = f"import sys; sys.argv = {argv!r}; from lrprl.apps.train import main; main(); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines()[-2:] == [
+        f"done: 400 frames, final performance {done['final_performance']:.3f} -> {tmp_path}",
+        "False",
+    ]
+    assert json.loads((tmp_path / "result.json").read_text()) == done  # untouched
 
 
 def test_a_run_directory_never_mixes_two_configs(tmp_path):
