@@ -62,7 +62,14 @@ class MeanAggregation(nn.Module):
         return out
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.matmul(self.weight.to(x.dtype), x)
+        weight = self.weight.to(x.dtype)
+        if x.dim() < 3:
+            return torch.matmul(weight, x)
+        # A batch [*B, K, F] as one [n_segments × K]·[K × (B·F)] product, not one per sample
+        # (each output is the same sum of the same products)
+        items = x.movedim(-2, 0)
+        y = torch.matmul(weight, items.reshape(items.shape[0], -1))
+        return y.view(self.weight.shape[0], *items.shape[1:]).movedim(0, -2)
 
 
 class GNBlock(nn.Module):

@@ -116,20 +116,27 @@ class StackedSACLoss(LossModule):
             loc, scale = net.vmap(tensors, *obs)
         return loc.float(), scale.float()
 
-    def twin_q(self, params, obs: list[torch.Tensor], action: torch.Tensor) -> torch.Tensor:
-        """``Q_i(s, a)`` of both twins of every member: ``[K, 2, B]`` (the 2K nets as one group)."""
+    def twin_q(self, params, obs: list[torch.Tensor], action: torch.Tensor, features=None) -> torch.Tensor:
+        """``Q_i(s, a)`` of both twins of every member: ``[K, 2, B]`` (the 2K nets as one group).
+
+        ``Q(s, a) = head([f(s), a])`` with ``f`` the identity (MLP) or the GN's 64-d global (GN):
+        ``features``, the twins' ``f(s)`` of an earlier call on the same states, skips ``f``
+        (:meth:`q_features`)."""
         net, (k, b) = self.qvalue, action.shape[:2]
-
-        def twice(x):
-            return x[:, None].expand(k, 2, *x.shape[1:]).flatten(0, 1)
-
+        features = self.q_features(params, obs) if features is None else features
         with autocast(action.device, self.precision):
             tensors = net.tensors(params, groups=2)
-            if net.is_mlp:
-                q = net.mlp(tensors, twice(torch.cat([obs[0], action], -1)))
-            else:
-                q = net.vmap(tensors, *map(twice, obs), twice(action))
+            x = torch.cat([features, _twice(action)], -1)
+            q = net.mlp(tensors, x) if net.is_mlp else net.vmap(tensors, x, part="mlp")
         return q.float().view(k, 2, b)
+
+    def q_features(self, params, obs: list[torch.Tensor]) -> torch.Tensor:
+        """``f(s)`` of both twins of every member, ``[2K, B, …]`` (:meth:`twin_q`)."""
+        if self.qvalue.is_mlp:
+            return _twice(obs[0])
+        with autocast(obs[0].device, self.precision):
+            (embedding,) = self.qvalue.vmap(self.qvalue.tensors(params, groups=2), *map(_twice, obs), part="gn")
+        return embedding
 
     def sample(self, loc, scale, eps):
         """TanhNormal's ``rsample`` and ``log_prob`` for the given ε: ``u = μ + σ ε``,
@@ -156,12 +163,19 @@ class StackedSACLoss(LossModule):
             reward = t.get(("next", keys.reward)).squeeze(-1)
             terminated = t.get(("next", keys.terminated)).squeeze(-1)
             y = td0_return_estimate(self.gamma, next_value, reward, terminated)
-        q = self.twin_q(self.qvalue_network_params, obs, t.get(keys.action))
+        features = self.q_features(self.qvalue_network_params, obs)
+        q = self.twin_q(self.qvalue_network_params, obs, t.get(keys.action), features)
         loss_q = (q - y[:, None]).pow(2).sum(1).mean(-1)
         action, logp = self.sample(*self.policy(self.actor_network_params, obs), t.get(keys.noise))
-        q_pi = self.twin_q(self.qvalue_network_params.detach(), obs, action).min(1).values
+        # Q detached: the same f(s) as the critic's (no gradient reaches θ_Q either way)
+        q_pi = self.twin_q(self.qvalue_network_params.detach(), obs, action, features.detach()).min(1).values
         loss_actor = (alpha * logp - q_pi).mean(-1)
         loss_alpha = (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
         out = {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha}
         out |= {"alpha": alpha.squeeze(-1), "entropy": -logp.detach().mean(-1)}
         return TensorDict(out, batch_size=[self.size])
+
+
+def _twice(x: torch.Tensor) -> torch.Tensor:
+    """``x`` ``[K, …]`` for both twins of each member: ``[2K, …]`` (member k's twins at 2k, 2k + 1)."""
+    return x[:, None].expand(x.shape[0], 2, *x.shape[1:]).flatten(0, 1)

@@ -73,13 +73,16 @@ class MemberAxisNet:
                 x = x.relu_()  # (in place: baddbmm's gradient needs its inputs, not its output)
         return x
 
-    def vmap(self, tensors: list[torch.Tensor], *inputs: torch.Tensor):
-        """``module(*inputs)`` for each of the G parameter sets (inputs ``[G, B, …]``)."""
+    def vmap(self, tensors: list[torch.Tensor], *inputs: torch.Tensor, part: str = ""):
+        """``module(*inputs)`` for each of the G parameter sets (inputs ``[G, B, …]``); with
+        ``part``, the submodule of that name instead (``"gn"``: the Q net's graph network)."""
+        module, prefix = (getattr(self.module, part), f"{part}.") if part else (self.module, "")
+        mine = [(n.removeprefix(prefix), t) for n, t in zip(self.names, tensors) if n.startswith(prefix)]
 
         def one(params, *x):
-            return functional_call(self.module, dict(zip(self.names, params)), x)
+            return functional_call(module, dict(zip([n for n, _ in mine], params)), x)
 
-        return torch.vmap(one)(tensors, *inputs)
+        return torch.vmap(one)([t for _, t in mine], *inputs)
 
 
 def _linear_layers(module: nn.Module, names: list[str]) -> list[tuple[int, int]]:
