@@ -135,7 +135,9 @@ class StackedSACLoss(LossModule):
         if self.qvalue.is_mlp:
             return _twice(obs[0])
         with autocast(obs[0].device, self.precision):
-            (embedding,) = self.qvalue.vmap(self.qvalue.tensors(params, groups=2), *map(_twice, obs), part="gn")
+            (embedding,) = self.qvalue.vmap(
+                self.qvalue.tensors(params, groups=2), *map(_twice, obs), part="gn"
+            )
         return embedding
 
     def sample(self, loc, scale, eps):
