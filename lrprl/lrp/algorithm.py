@@ -54,8 +54,9 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
     env (:func:`lrprl.envs.factory.batch_envs`), copy j reset from the random generator the lone
     env has before its j-th reset (a reset is the only draw these envs make), so its episode is
     episode j. One TorchRL step and one policy call per time step for all N episodes, where N
-    sequential rollouts take N (tests/test_lrp.py checks them against TorchRL's
-    ``env.rollout``, episode by episode).
+    sequential rollouts take N; an episode that ends leaves the batch (the others step on in a
+    batched env of the copies still running), so no copy steps past its own episode
+    (tests/test_lrp.py checks them against TorchRL's ``env.rollout``, episode by episode).
 
     The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
     (the env's observations and actions stay float32), so that another CPU's kernels — another
@@ -69,21 +70,30 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
         env.base_env._env.unwrapped.np_random = copy.deepcopy(lone.base_env._env.unwrapped.np_random)
         lone.base_env._env.reset()
     lone.close()
-    env = batch_envs(copies, [kwargs] * episodes)
-    dtype = next(actor.parameters()).dtype
-    policy = actor if dtype == env.action_spec.dtype else InDtype(actor, env.action_spec.dtype)
-    finished = torch.zeros(episodes, dtype=torch.bool)
-    td, steps, recorded = env.reset(), [], []
+    envs = [batch_envs(copies, [kwargs] * episodes)]  # (all kept open until the end: they share the copies)
+    graph, dtype = envs[0].entity_graph, next(actor.parameters()).dtype
+    policy = actor if dtype == envs[0].action_spec.dtype else InDtype(actor, envs[0].action_spec.dtype)
+    rows, visited = list(range(episodes)), [[] for _ in range(episodes)]  # rows: the episode of each row
+    td, steps, segment = envs[0].reset(), 0, []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        while not bool(finished.all()) and len(steps) < max_steps:
-            td, following = env.step_and_maybe_reset(policy(td))
-            steps.append(td)
-            recorded.append(~finished)
-            finished |= td["next", "done"].reshape(-1)
+        while rows and steps < max_steps:
+            td, following = envs[-1].step_and_maybe_reset(policy(td))
+            steps += 1
+            segment.append(td)
+            running = ~td["next", "done"].reshape(-1)
+            if running.all() and steps < max_steps:
+                td = following
+                continue
+            for row, states in zip(rows, torch.stack(segment, 1).unbind(0)):
+                visited[row].append(states)
+            segment, rows = [], [row for row, go in zip(rows, running.tolist()) if go]
+            if rows and not running.all() and steps < max_steps:  # the ended episodes leave
+                envs.append(batch_envs([copies[row] for row in rows], [kwargs] * len(rows)))
+                following = following[running]
             td = following
-    env.close()
-    trajectory, keep = torch.stack(steps, 1), torch.stack(recorded, 1)
-    return torch.cat([trajectory[j][keep[j]] for j in range(episodes)], 0), env.entity_graph
+    for env in copies:
+        env.close()
+    return torch.cat([torch.cat(v, 0) for v in visited], 0), graph
 
 
 def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
