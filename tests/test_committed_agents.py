@@ -39,7 +39,7 @@ def test_committed_agents_explain_again_to_their_committed_relevance(
     assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents  # weights alone, no checkpoints
     assert not list(agents.rglob("checkpoints"))
     episodes = committed["episodes"]
-    if mkl_path == "native":  # in this process: its MKL is on the native path already
+    if mkl_path == "native":  # in this process (on whatever path its MKL took: native unless MKL_CBWR)
         monkeypatch.chdir(ROOT)  # (the run directories as the committed file names them)
         out = _explain_here(agents.relative_to(ROOT), episodes, tmp_path)
     else:  # MKL reads MKL_CBWR when it loads: a fresh lrprl-explain
@@ -73,8 +73,6 @@ def _explain_here(agents: Path, episodes: int, out: Path) -> str:
     from lrprl.apps.schemas import explain_dir
     from lrprl.explain import explain
 
-    if os.environ.get("MKL_CBWR"):
-        pytest.skip("this process runs a forced MKL path: the native case needs the native one")
     report = explain([agents], explain_dir(str(out), [str(agents)]), episodes, log_to_runs=False)
     lines = [f"heatmap: {line}" for line in describe(report["reading"], report["actions"])]
     return "\n".join(lines + [f"seeds: {line}" for line in describe_counts(report["seed_agreement"])])

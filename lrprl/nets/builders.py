@@ -40,7 +40,8 @@ class GNPolicy(nn.Module):
 
 
 class GNQValue(nn.Module):
-    """``Q(s, a) = MLP([GN(s), a])``."""
+    """``Q(s, a) = MLP([GN(s), a])``. The stacked SAC loss calls ``gn`` and ``mlp`` apart, as
+    :meth:`forward` composes them, to reuse ``GN(s)`` across actions (``StackedSACLoss.twin_q``)."""
 
     def __init__(self, graph: EntityGraph, n_actions: int, hidden=(256, 128), embed=64, mlp=(256, 256)):
         super().__init__()
