@@ -151,25 +151,6 @@ def test_seeds_pack_into_ensembles_that_divide_them():
     assert [c["seed"] for c in member_configs({"seed": 4})] == [4]
 
 
-def test_a_sweep_packs_seeds_into_one_job_per_setting(tmp_path):
-    sweep = tmp_path / "sweep"
-    cmd = [
-        os.path.join(BIN, "lrprl-train"), "-m", *TINY, "net=mlp", "env=fetch_reach",
-        "hydra/launcher=submitit_local_preset", "ensemble.size=2", "seed=0", "setting=standard,block:wrist_roll",
-        f"hydra.sweep.dir={sweep}",
-    ]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    results = {
-        str(p.parent.relative_to(sweep)): json.loads(p.read_text()) for p in sweep.rglob("result.json")
-    }
-    assert sorted(results) == [
-        f"fetch_reach/mlp/{tag}/seed{s}" for tag in ("block-lock-wrist_roll", "standard") for s in (0, 1)
-    ]
-    assert all(r["status"] == "done" for r in results.values())
-    assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2  # one job per setting
-
-
 def test_an_ensemble_size_that_does_not_divide_the_seeds_stops_the_sweep_before_any_job(tmp_path):
     cmd = [
         os.path.join(BIN, "lrprl-train"), "-m", "+experiment=fetch_reach_evaluation", "ensemble.size=3",
@@ -251,14 +232,14 @@ def test_an_ensemble_with_a_run_dir_of_the_users_own_lays_its_members_below_it(t
 
 def test_a_packed_run_and_its_lone_twin_are_one_run_whichever_trains_first(tmp_path):
     pack = ["-m", "ensemble.settings=[standard,block:wrist_roll]", "setting=${ensemble.settings.0}"]
-    lone = ["setting=block:wrist_roll"]
     twin = "fetch_reach/mlp/block-lock-wrist_roll/seed0"
     cli(*pack, f"hydra.sweep.dir={tmp_path / 'a'}")
     log = tmp_path / "a" / twin / "run.mcap"
     mtime, first = log.stat().st_mtime_ns, json.loads((log.parent / "result.json").read_text())
-    cli(*lone, f"hydra.run.dir={tmp_path / 'a' / twin}")
+    lone = config("net=mlp", "setting=block:wrist_roll")  # what lrprl-train runs, in this process
+    train_run(lone, tmp_path / "a" / twin)
     assert log.stat().st_mtime_ns == mtime  # found done, not retrained
-    cli(*lone, f"hydra.run.dir={tmp_path / 'b' / twin}")
+    train_run(lone, tmp_path / "b" / twin)
     log_b = tmp_path / "b" / twin / "run.mcap"
     mtime_b = log_b.stat().st_mtime_ns
     cli(*pack, f"hydra.sweep.dir={tmp_path / 'b'}")

@@ -25,11 +25,14 @@ SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
 SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
 # Reaching the time limit: SLURM warns (USR2) once the time left is under `signal_delay_s`, at its
-# next limit check (every 30 s), so with a 1-minute limit 15-45 s after the job starts. A job that
-# is still starting (Python, imports) has no handler yet and dies of it: the test shortens the limit
-# only once the job trains, and gives it back once the job is requeued. LONG runs ~100 s alone here,
-# so it is still training when the warning comes on a machine twice as fast.
-LONG = ["budget.total_frames=32000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
+# next limit check (every 30 s). A job that is still starting (Python, imports) has no handler yet
+# and dies of it: the test cuts the limit to 1 minute only once the job has checkpointed (it
+# trains), and gives it back once the job is requeued; the warning then comes at the next check,
+# within ~30 s of the cut (measured in the suite: 21 s and 51 s after the job started, at 5550 of
+# 24000 frames). LONG trains 73 s past its first checkpoint alone here (2026-12-19; 13 s to it),
+# so it is still training when the warning comes on a machine twice as fast. (At 32000 frames, job
+# and reference took a fifth of the whole suite's CPU.)
+LONG = ["budget.total_frames=24000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
 
 
 def _why_not() -> str:

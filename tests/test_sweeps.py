@@ -74,15 +74,20 @@ def test_joblib_sweep_report_and_a_second_launch_that_runs_nothing(tmp_path):
     assert set(summary["tests"]) == {"occlude", "block"}
 
 
-def test_submitit_local_launcher_runs_the_slurm_code_path(tmp_path):
+def test_submitit_local_launcher_runs_the_slurm_code_path_one_job_per_setting(tmp_path):
+    """submitit's local executor (the code path of ``hydra/launcher=slurm``), with the seeds of
+    each setting packed into one job (``ensemble.size``): 2 jobs of 2 runs each."""
     sweep = tmp_path / "sweep"
     proc = multirun(
-        sweep, "hydra/launcher=submitit_local_preset", "seed=0,1", "setting=standard,block:wrist_roll"
+        sweep, "hydra/launcher=submitit_local_preset", "ensemble.size=2", "seed=0", "setting=standard,block:wrist_roll"
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     done = results(sweep)
-    assert len(done) == 4 and all(r["status"] == "done" for r in done.values())
-    assert list(sweep.glob(".submitit/*"))  # submitit's own job folders
+    assert sorted(done) == [
+        f"fetch_reach/mlp/{tag}/seed{s}" for tag in ("block-lock-wrist_roll", "standard") for s in (0, 1)
+    ]
+    assert all(r["status"] == "done" for r in done.values())
+    assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2  # submitit's job folders: one job per setting
 
 
 def test_a_failing_job_does_not_stop_the_others_or_the_report(tmp_path):
