@@ -39,9 +39,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.analysis.stats import mean_ci
 from lrprl.attribution import METHODS, FlatPolicy, attribute
-from lrprl.envs import env_kwargs, make_env
+from lrprl.envs import env_kwargs
 from lrprl.envs.entities import EntityGraph
-from lrprl.envs.factory import batch_envs
+from lrprl.envs.factory import batch_envs, make_gym_env
 from lrprl.lrp.algorithm import entity_importance
 
 REFERENCES = ("zero", "mean")
@@ -69,7 +69,7 @@ class PairedEpisodes:
 
     def __init__(self, actor, config: dict, pool: int = 64):
         self.actor, self.kwargs = actor, env_kwargs(config)
-        self.env = batch_envs([make_env(**self.kwargs) for _ in range(pool)], [self.kwargs] * pool)
+        self.env = batch_envs([make_gym_env(**self.kwargs) for _ in range(pool)], [self.kwargs] * pool)
         self.graph: EntityGraph = self.env.entity_graph
         self.flat = FlatPolicy(actor, self.graph)
         self.dtype = next(actor.parameters()).dtype

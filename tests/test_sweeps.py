@@ -79,7 +79,11 @@ def test_submitit_local_launcher_runs_the_slurm_code_path_one_job_per_setting(tm
     each setting packed into one job (``ensemble.size``): 2 jobs of 2 runs each."""
     sweep = tmp_path / "sweep"
     proc = multirun(
-        sweep, "hydra/launcher=submitit_local_preset", "ensemble.size=2", "seed=0", "setting=standard,block:wrist_roll"
+        sweep,
+        "hydra/launcher=submitit_local_preset",
+        "ensemble.size=2",
+        "seed=0",
+        "setting=standard,block:wrist_roll",
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     done = results(sweep)
@@ -87,7 +91,8 @@ def test_submitit_local_launcher_runs_the_slurm_code_path_one_job_per_setting(tm
         f"fetch_reach/mlp/{tag}/seed{s}" for tag in ("block-lock-wrist_roll", "standard") for s in (0, 1)
     ]
     assert all(r["status"] == "done" for r in done.values())
-    assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2  # submitit's job folders: one job per setting
+    # submitit's job folders: one job per setting
+    assert len(list(sweep.glob(".submitit/*/*_result.pkl"))) == 2
 
 
 def test_a_failing_job_does_not_stop_the_others_or_the_report(tmp_path):

@@ -52,20 +52,41 @@ def make_env(
     The returned env carries ``env.entity_graph``: the (possibly occluded) graph it observes.
     """
     graph, occlude, block = validate(env, obs, occlude, block, block_mode, include_rootx)
-    robot = robot_spec(env)
-    gym_env = make_gym(robot.name, include_rootx, gravity_compensation, max_episode_steps)
-    actions = [graph.action_names.index(j) for j in block]
-    if block and block_mode in ("lock", "lock_at_zero"):
-        model = gym_env.unwrapped.model
-        joints = [int(model.actuator_trnid[a, 0]) for a in actions]
-        reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
-        centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
-        lock_joints(model, joints, centers, armature=robot.lock_armature)
-    zeroed = actions if block and block_mode == "zero_torque" else []
+    gym_env = _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx)
+    zeroed = [graph.action_names.index(j) for j in block] if block and block_mode == "zero_torque" else []
     out = _wrap(GymWrapper(gym_env, device=device), graph, obs, [occlude], [zeroed])
     if seed is not None:
         out.set_seed(seed)
     return out
+
+
+def make_gym_env(
+    env: str,
+    obs: str = "flat",
+    occlude: Sequence[str] = (),
+    block: Sequence[str] = (),
+    block_mode: str = "lock",
+    max_episode_steps: int | None = None,
+    gravity_compensation: bool = False,
+    include_rootx: bool = False,
+):
+    """The gymnasium env that ``make_env`` (same arguments) wraps, without TorchRL's wrapper and
+    transforms: what :func:`batch_envs` steps, where only the simulator of each row is needed."""
+    graph, occlude, block = validate(env, obs, occlude, block, block_mode, include_rootx)
+    return _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx)
+
+
+def _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx):
+    """The robot's gymnasium env, its ``lock`` / ``lock_at_zero`` blocked joints locked in its model."""
+    robot = robot_spec(env)
+    gym_env = make_gym(robot.name, include_rootx, gravity_compensation, max_episode_steps)
+    if block and block_mode in ("lock", "lock_at_zero"):
+        model = gym_env.unwrapped.model
+        joints = [int(model.actuator_trnid[graph.action_names.index(j), 0]) for j in block]
+        reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
+        centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
+        lock_joints(model, joints, centers, armature=robot.lock_armature)
+    return gym_env
 
 
 def _wrap(base, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
@@ -97,10 +118,11 @@ def _wrap(base, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
     return out
 
 
-def batch_envs(envs: Sequence[TransformedEnv], kwargs: Sequence[dict], device="cpu") -> TransformedEnv:
+def batch_envs(envs: Sequence, kwargs: Sequence[dict], device="cpu") -> TransformedEnv:
     """One TorchRL env of batch ``[K]`` that steps the given envs' own gymnasium envs together.
 
-    ``envs[k]`` was built by ``make_env(**kwargs[k])``. The gymnasium envs (their models with any
+    ``envs[k]`` was built by ``make_env(**kwargs[k])`` (or is the gymnasium env
+    ``make_gym_env(**kwargs[k])``, which ``make_env`` would wrap). The gymnasium envs (their models with any
     locked joints, their random generators, their time limits) are the very objects ``envs[k]``
     wraps, stepped by a gymnasium ``SyncVectorEnv`` without auto-reset (TorchRL resets the rows
     that are done, as it resets a lone env), under one copy of the transforms: one TorchRL step
@@ -130,7 +152,8 @@ def batch_envs(envs: Sequence[TransformedEnv], kwargs: Sequence[dict], device="c
         for g, kw in zip(graphs, kwargs)
     ]
     vector = gym.vector.SyncVectorEnv(
-        [lambda e=e: e.base_env._env for e in envs], autoreset_mode=gym.vector.AutoresetMode.DISABLED
+        [lambda e=e: e.base_env._env if isinstance(e, TransformedEnv) else e for e in envs],
+        autoreset_mode=gym.vector.AutoresetMode.DISABLED,
     )
     base = GymWrapper(vector, device=device)
     return _wrap(base, graph, first.get("obs", "flat"), occlude, zeroed)

@@ -62,13 +62,14 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
     (the env's observations and actions stay float32), so that another CPU's kernels — another
     summation order in the matmuls, or another batch — change the actions by ~1e-16 instead of
     ~1e-7 and the episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
-    from lrprl.envs import make_env
-    from lrprl.envs.factory import batch_envs
+    from lrprl.envs.factory import batch_envs, make_gym_env
 
-    lone, copies = make_env(**kwargs, seed=seed), [make_env(**kwargs) for _ in range(episodes)]
+    # the gymnasium envs alone (make_env would wrap each in TorchRL; the batched env steps them)
+    lone, copies = make_gym_env(**kwargs), [make_gym_env(**kwargs) for _ in range(episodes)]
+    lone.reset(seed=seed)  # what make_env(seed=seed) does to it (TorchRL's set_seed)
     for env in copies:
-        env.base_env._env.unwrapped.np_random = copy.deepcopy(lone.base_env._env.unwrapped.np_random)
-        lone.base_env._env.reset()
+        env.unwrapped.np_random = copy.deepcopy(lone.unwrapped.np_random)
+        lone.reset()
     lone.close()
     envs = [batch_envs(copies, [kwargs] * episodes)]  # (all kept open until the end: they share the copies)
     graph, dtype = envs[0].entity_graph, next(actor.parameters()).dtype
