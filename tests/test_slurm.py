@@ -128,15 +128,15 @@ def run_dir(sweep, seed, tag="standard"):
 def refs(tmp_path_factory):
     """Uninterrupted runs of the configs the tests interrupt: seeds 0, 1 (SHORT), 2 (LONG)."""
     root = tmp_path_factory.mktemp("reference")
-    procs = {s: reference(root / f"seed{s}", *SHORT, f"seed={s}") for s in (0, 1)}
-    procs[2] = reference(root / "seed2", *LONG, "seed=2")
+    pair = reference(root, *SHORT, "seed=0", "ensemble.size=2")  # as a pack (a member is its lone run)
+    procs = {0: pair, 1: pair, 2: reference(root / "standard/seed2", *LONG, "seed=2")}
 
     def result_of(seed):
         assert procs[seed].wait(timeout=400) == 0, finish(procs[seed])
-        return result(root / f"seed{seed}")
+        return result(root / f"standard/seed{seed}")
 
     yield result_of
-    for proc in procs.values():
+    for proc in set(procs.values()):
         proc.kill()
 
 
