@@ -2,7 +2,7 @@
 its model, the joint-torque FetchReach, the graph and ablation transforms, the env factory.
 
 The registry, the entities and the name checks load without torch; the TorchRL side
-(:func:`make_env`, :func:`batch_envs`) is imported on first use."""
+(:func:`make_env`, :func:`make_gym_env`, :func:`batch_envs`) is imported on first use."""
 
 from lrprl.envs.entities import EntityGraph, entity_graph
 from lrprl.envs.names import env_kwargs, validate
@@ -17,13 +17,14 @@ __all__ = [
     "env_kwargs",
     "make_env",
     "make_gym",
+    "make_gym_env",
     "robot_spec",
     "validate",
 ]
 
 
 def __getattr__(name: str):
-    if name in ("make_env", "batch_envs"):  # TorchRL (and torch) load here, not at import
+    if name in ("make_env", "make_gym_env", "batch_envs"):  # TorchRL (and torch) load here, not at import
         from lrprl.envs import factory
 
         return getattr(factory, name)
