@@ -1,8 +1,16 @@
-"""Shared helpers: compose the real Hydra config the way lrprl-train does."""
+"""Shared helpers: compose the real Hydra config the way lrprl-train does; run the apps."""
 
+import atexit
+import importlib
+import multiprocessing
+import multiprocessing.process
 import os
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
+from importlib.metadata import entry_points
 
 from hydra import compose, initialize_config_dir
 
@@ -30,11 +38,117 @@ def config(*overrides):
         return compose("train", overrides=[*TINY, *overrides])
 
 
-def train_cli(run_dir, *overrides, **kwargs):
-    """Run the real ``lrprl-train`` console script in ``run_dir``."""
-    exe = os.path.join(os.path.dirname(sys.executable), "lrprl-train")
-    cmd = [exe, *TINY, *overrides, f"hydra.run.dir={run_dir}"]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kwargs)
+BIN = os.path.dirname(sys.executable)
+
+# A warm interpreter that has imported the apps, torch, TorchRL and the envs once (multiprocessing's
+# forkserver); each app below is a process forked from it: ~5 s of imports fewer per launch.
+_FORKS = multiprocessing.get_context("forkserver")
+_FORKS.set_forkserver_preload(
+    ["lrprl.apps.train", "lrprl.apps.explain", "lrprl.apps.faithfulness", "lrprl.apps.report",
+     "lrprl.apps.video", "lrprl.sac", "lrprl.explain", "lrprl.faithfulness", "lrprl.envs.factory",
+     "gymnasium_robotics", "hydra_plugins.hydra_joblib_launcher.joblib_launcher"]
+)  # fmt: skip
+_STARTED: list = []
+
+
+def _app_process(entry: str, argv: list[str], cwd: str, env: dict, out: str, err: str) -> None:
+    """In the forked process: what the interpreter does for a console script — ``PYTHONPATH`` on
+    ``sys.path``, ``sys.exit(main())``, the threads' and ``atexit``'s exit handlers — with stdout and stderr in files."""
+    for fd, path in ((1, out), (2, err)):
+        os.dup2(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND), fd)
+    me = multiprocessing.current_process()  # a main process, as a fresh interpreter's
+    me.name, me._identity, multiprocessing.process._parent_process = "MainProcess", (), None
+    os.chdir(cwd)
+    os.environ.clear()
+    os.environ.update(env)
+    sys.path[:0] = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    sys.argv = argv
+    module, _, name = entry.partition(":")
+    try:
+        sys.exit(getattr(importlib.import_module(module), name)())
+    finally:  # the interpreter's exit: join the threads (their exit hooks: loky's, futures'), atexit
+        threading._shutdown()
+        atexit._run_exitfuncs()
+
+
+class App:
+    """An ``lrprl-*`` app run as its console script runs it — its entry point, ``sys.argv``, cwd,
+    environment, exit status, stdout and stderr, signals — in a process forked from the warm
+    interpreter above, with the interface of :class:`subprocess.Popen` the tests use. The tests of
+    what only a fresh interpreter shows (checks before the heavy imports, ``MKL_CBWR``, the wheel)
+    start the real scripts (``subprocess``)."""
+
+    def __init__(self, app: str, *args, cwd=None, env=None, stderr_to_stdout: bool = True):
+        (entry,) = entry_points(group="console_scripts", name=app)
+        self.args = [os.path.join(BIN, app), *map(str, args)]
+        self._dir = tempfile.mkdtemp(prefix=f"{app}-")
+        self._out = os.path.join(self._dir, "stdout")
+        self._err = self._out if stderr_to_stdout else os.path.join(self._dir, "stderr")
+        where = os.fspath(cwd or os.getcwd())
+        environ = dict(os.environ if env is None else env)
+        self._proc = _FORKS.Process(
+            target=_app_process, args=(entry.value, self.args, where, environ, self._out, self._err)
+        )
+        self._proc.start()
+        _STARTED.append(self._proc)
+        self.pid, self.returncode = self._proc.pid, None
+
+    def poll(self):
+        if self._proc.exitcode is not None:
+            self.returncode = self._proc.exitcode
+        return self.returncode
+
+    def wait(self, timeout=None) -> int:
+        self._proc.join(timeout)
+        if self.poll() is None:
+            raise subprocess.TimeoutExpired(self.args, timeout)
+        return self.returncode
+
+    def communicate(self, timeout=None):
+        self.wait(timeout)
+        return self.stdout, (None if self._err == self._out else self.stderr)
+
+    @property
+    def stdout(self) -> str:
+        return _read(self._out)
+
+    @property
+    def stderr(self) -> str:
+        return _read(self._err)
+
+    def send_signal(self, sig) -> None:
+        os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def _read(path) -> str:
+    with open(path, errors="replace") as f:
+        return f.read()
+
+
+@atexit.register
+def _kill_leftovers():  # (before multiprocessing's own exit joins them: a failed test's app)
+    for proc in _STARTED:
+        if proc.exitcode is None:
+            proc.kill()
+
+
+def run_app(app: str, *args, timeout=300, **kwargs) -> App:
+    """:class:`App` run to its end, stdout and stderr apart (as ``subprocess.run(capture_output=True)``)."""
+    proc = App(app, *args, stderr_to_stdout=False, **kwargs)
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    return proc
+
+
+def train_cli(run_dir, *overrides):
+    """``lrprl-train`` in ``run_dir`` (an :class:`App`: stdout and stderr together)."""
+    return App("lrprl-train", *TINY, *overrides, f"hydra.run.dir={run_dir}")
 
 
 def train_run(cfg, run_dir, on_eval=()):

@@ -1,14 +1,11 @@
 """Fault adaptation: continue a trained run under a broken joint, and the adaptation report."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import torch
-from helpers import TINY, config, train_run
+from helpers import TINY, config, run_app, train_run
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from lrprl import checkpoint, run
@@ -17,8 +14,6 @@ from lrprl.explain import during_training
 from lrprl.mcap_log import read_log
 from lrprl.sac import train
 from lrprl.sac.member import _adapt_from
-
-BIN = os.path.dirname(sys.executable)
 
 
 @pytest.fixture(scope="module")
@@ -99,23 +94,18 @@ def test_a_missing_or_incompatible_source_is_refused_before_anything_is_written(
 
 def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
     sweep = tmp_path / "sweep"  # 2 jobs, adapted and from scratch, each a pack of 3 faults x 2 seeds
-    cmd = [
-        f"{BIN}/lrprl-train", "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
+    args = [
+        "-m", "+experiment=demo_adaptation", *TINY, "net=mlp",
         "env.gravity_compensation=false", "budget.total_frames=400", "seed=0", "ensemble.size=2",
         "ensemble.settings=[block:elbow_flex,block:shoulder_pan,block:wrist_flex]", "setting=${ensemble.settings.0}",
         f"init_from={sources},null", f"hydra.sweep.dir={sweep}",
     ]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    proc = run_app("lrprl-train", *args, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert len(list((sweep / "adapted").rglob("result.json"))) == 6
     assert len(list((sweep / "scratch").rglob("result.json"))) == 6
     out = tmp_path / "report"
-    rep = subprocess.run(
-        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={out}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    rep = run_app("lrprl-report", f"sweeps=[{sweep}]", f"out={out}")
     assert rep.returncode == 0, rep.stderr[-3000:]
     md = (out / "report.md").read_text()
     assert "## Fault adaptation: fetch_reach, MLP agents" in md and "How to read this" in md

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 import torch
-from helpers import ROBOTS, TINY, config, train_run
+from helpers import ROBOTS, TINY, config, run_app, train_run
 
 from lrprl import run
 from lrprl.config import member_configs
@@ -215,8 +215,7 @@ def test_settings_of_different_shapes_are_refused_before_anything_is_written(tmp
 
 def cli(*args, timeout=600):
     flags = [a for a in args if a == "-m"]  # Hydra's flags before the overrides
-    cmd = [os.path.join(BIN, "lrprl-train"), *flags, *TINY, "net=mlp", *(a for a in args if a != "-m")]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    proc = run_app("lrprl-train", *flags, *TINY, "net=mlp", *(a for a in args if a != "-m"), timeout=timeout)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 

@@ -1,21 +1,16 @@
 """lrprl-explain on real trained runs: files, aggregation over seeds, MCAP logging, training curves."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import torch
-from helpers import config
+from helpers import config, run_app
 
 from lrprl import checkpoint
 from lrprl.explain import during_training, find_runs, load_policy
 from lrprl.mcap_log import read_log
 from lrprl.sac import train
-
-EXPLAIN = os.path.join(os.path.dirname(sys.executable), "lrprl-explain")
 
 
 @pytest.fixture(scope="module")
@@ -41,9 +36,7 @@ def test_loaded_policy_has_the_checkpointed_weights(sweep):
 
 def test_explain_app_over_a_sweep(sweep, tmp_path):
     out = tmp_path / "explained"
-    proc = subprocess.run(
-        [EXPLAIN, f"runs=[{sweep}]", "episodes=2", f"out={out}"], capture_output=True, text=True, timeout=300
-    )
+    proc = run_app("lrprl-explain", f"runs=[{sweep}]", "episodes=2", f"out={out}")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads((out / "relevance.json").read_text())
     assert report["entities"][-1] == "goal" and len(report["actions"]) == 7
@@ -81,15 +74,8 @@ def test_a_run_shipped_as_result_and_actor_alone_explains_as_the_trained_run(swe
     for (k, a), (_, b) in zip(actor.state_dict().items(), trained.state_dict().items(), strict=True):
         assert torch.equal(a, b), k
     out = tmp_path / "explained"
-    cmd = [
-        EXPLAIN,
-        f"runs=[{shipped.parent}]",
-        "episodes=1",
-        "log_to_runs=false",
-        "training=false",
-        f"out={out}",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    args = [f"runs=[{shipped.parent}]", "episodes=1", "log_to_runs=false", "training=false", f"out={out}"]
+    proc = run_app("lrprl-explain", *args)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / "relevance.json").read_text())["per_run"][0]["steps"] == 50
     (shipped / "actor.pt").write_bytes(b"not a policy")
@@ -100,16 +86,13 @@ def test_a_run_shipped_as_result_and_actor_alone_explains_as_the_trained_run(swe
 def test_explain_rejects_a_path_that_is_not_there(tmp_path):
     with pytest.raises(FileNotFoundError):
         find_runs([tmp_path / "nope"])
-    proc = subprocess.run([EXPLAIN, "runs=[]"], capture_output=True, text=True, timeout=120)
+    proc = run_app("lrprl-explain", "runs=[]")
     assert proc.returncode != 0 and "needs runs" in proc.stdout + proc.stderr
 
 
 def test_an_out_dir_that_cannot_be_written_stops_explain_before_any_run_log_is_touched(sweep, tmp_path):
     (tmp_path / "afile").write_text("a file, not a directory")
     before = {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")}
-    proc = subprocess.run(
-        [EXPLAIN, f"runs=[{sweep}]", "episodes=1", f"out={tmp_path}/afile/explained"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    proc = run_app("lrprl-explain", f"runs=[{sweep}]", "episodes=1", f"out={tmp_path}/afile/explained")
     assert proc.returncode == 1 and "afile is a file, not a directory" in proc.stderr.strip().splitlines()[-1]
     assert {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")} == before

@@ -3,15 +3,12 @@ paired episodes are the lone env's episodes, an entity the policy cannot read ch
 deletion curves and AOPC, the figure, and the command line with the report's section."""
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import sequential_rollouts
+from helpers import run_app, sequential_rollouts
 from torch import nn
 
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
@@ -21,7 +18,6 @@ from lrprl.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = {net: ROOT / f"docs/results/fetch_reach_recipe/{net}/seed0" for net in ("gn", "mlp")}
-BIN = os.path.dirname(sys.executable)
 COMMITTED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_faithfulness/faithfulness.json"))
 SMALL = dict(episodes=2, methods=("lrp_epsilon", "saliency"), random_orders=2, max_states=40, pool=8)
 
@@ -115,9 +111,9 @@ def test_the_figure_shows_the_summary(tmp_path):
 @pytest.mark.slow
 def test_the_command_line_and_the_reports_section(tmp_path):
     out = tmp_path / "faith"
-    cmd = [f"{BIN}/lrprl-faithfulness", f"runs=[{AGENTS['gn']}]", "episodes=2", "methods=[lrp_epsilon,lrp_reference]",
+    args = [f"runs=[{AGENTS['gn']}]", "episodes=2", "methods=[lrp_epsilon,lrp_reference]",
            "references=[mean]", "random_orders=2", "max_states=40", "pool=8", f"out={out}"]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = run_app("lrprl-faithfulness", *args, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "1 agent(s) of fetch_reach (gn)" in proc.stdout
     summary = json.loads((out / "faithfulness.json").read_text())
@@ -133,22 +129,20 @@ def test_the_command_line_and_the_reports_section(tmp_path):
     sweeps = ROOT / "docs/results/fetch_reach_recipe/runs"
     relevance = ROOT / "docs/results/fetch_reach_recipe/gn_explained/relevance.json"
     report = [
-        f"{BIN}/lrprl-report",
         f"sweeps=[{sweeps}]",
         f"relevance={relevance}",
         f"faithfulness=[{out / 'faithfulness.json'}]",
     ]
-    proc = subprocess.run(
-        [*report, f"out={tmp_path / 'report'}"], capture_output=True, text=True, timeout=600
-    )
+    proc = run_app("lrprl-report", *report, f"out={tmp_path / 'report'}", timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = (tmp_path / "report" / "report.md").read_text()
     assert "## Test-time faithfulness: what the trained agents use (fetch_reach, GN agents)" in text
     assert "Retraining faithfulness per entity (occlusion) — *what the task needs*" in text
     assert (tmp_path / "report" / "faithfulness_fetch_reach_gn_mean.png").is_file()
     (tmp_path / "bad.json").write_text('{"env": "fetch_reach"')
-    proc = subprocess.run([*report[:3], f"faithfulness=[{tmp_path / 'bad.json'}]", f"out={tmp_path / 'refused'}"],
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    proc = run_app(
+        "lrprl-report", *report[:2], f"faithfulness=[{tmp_path / 'bad.json'}]", f"out={tmp_path / 'refused'}"
+    )
     assert proc.returncode == 1 and proc.stderr.strip().count("\n") == 0
     assert "not an lrprl-faithfulness faithfulness.json" in proc.stderr
     assert not (tmp_path / "refused").exists()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from helpers import config, train_cli, train_run
+from helpers import config, run_app, train_cli, train_run
 
 from lrprl import checkpoint, run
 from lrprl.mcap_log import McapWriter, read_log
@@ -278,12 +278,7 @@ def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
     train_run(config("env=fetch_reach", "net=mlp"), sweep / "fetch_reach/mlp/standard/seed0")
     other = tmp_path / "relevance.json"
     other.write_text(json.dumps({"env": "walker2d", "actions": [], "entities": []}))
-    out = subprocess.run(
-        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"relevance={other}", f"out={tmp_path}/report"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = run_app("lrprl-report", f"sweeps=[{sweep}]", f"relevance={other}", f"out={tmp_path}/report")
     assert out.returncode == 1 and "explains walker2d, but the sweeps hold fetch_reach" in out.stderr
     assert not (tmp_path / "report").exists()
 

@@ -1,15 +1,11 @@
 """Relevance on the robot (lrprl-video): frames coloured by each step's relevance, one frame per
 step, a timeline equal to Algorithm 1's per-state relevance."""
 
-import os
-import subprocess
-import sys
-
 import imageio.v3 as iio
 import numpy as np
 import pytest
 import torch
-from helpers import config, train_run
+from helpers import config, run_app, train_run
 
 from lrprl.envs import entity_graph, env_kwargs, make_env, snapshot
 from lrprl.explain import EXPLAIN_SEED_OFFSET, load_policy
@@ -17,8 +13,6 @@ from lrprl.lrp import LRP, make_rule
 from lrprl.lrp.algorithm import algorithm1
 from lrprl.mcap_log import read_log
 from lrprl.render import COLORMAP, NoRenderer, Painter, colours_at, entity_geoms, rollout, step_values
-
-VIDEO = os.path.join(os.path.dirname(sys.executable), "lrprl-video")
 
 
 @pytest.fixture(scope="module")
@@ -84,9 +78,7 @@ def test_the_video_has_a_frame_per_step_and_the_timeline_is_algorithm_1s_per_sta
     occluded_run, tmp_path
 ):
     out = tmp_path / "video"
-    proc = subprocess.run(
-        [VIDEO, f"run={occluded_run}", f"out={out}"], capture_output=True, text=True, timeout=300
-    )
+    proc = run_app("lrprl-video", f"run={occluded_run}", f"out={out}")
     if proc.returncode == 1 and "cannot render" in proc.stderr:
         pytest.skip(proc.stderr.strip().splitlines()[-1])
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -116,9 +108,7 @@ def test_a_bad_action_or_run_is_one_line(occluded_run, tmp_path):
         ([], "usage: lrprl-video run=DIR"),
         ([f"run={occluded_run}", "gif_every=0"], "gif_steps=None, gif_every=0: both must be at least 1"),
     ):
-        proc = subprocess.run(
-            [VIDEO, *args, f"out={tmp_path}/v"], capture_output=True, text=True, timeout=300
-        )
+        proc = run_app("lrprl-video", *args, f"out={tmp_path}/v")
         assert proc.returncode == 1 and message in proc.stderr.strip().splitlines()[-1], proc.stderr
     assert not (tmp_path / "v").exists()
 

@@ -15,11 +15,10 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import TINY
+from helpers import TINY, App, run_app
 
 pytestmark = [pytest.mark.slurm, pytest.mark.xdist_group("slurm")]  # one worker: one cluster
 
-BIN = os.path.dirname(sys.executable)
 CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
@@ -60,15 +59,13 @@ def cluster(tmp_path_factory):
     subprocess.run(["bash", CLUSTER, "down", home], timeout=120)
 
 
-def launch(env, sweep_dir, *overrides) -> subprocess.Popen:
-    cmd = [f"{BIN}/lrprl-train", "-m", *SWEEP, *SLURM, *overrides, f"hydra.sweep.dir={sweep_dir}"]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+def launch(env, sweep_dir, *overrides) -> App:
+    return App("lrprl-train", "-m", *SWEEP, *SLURM, *overrides, f"hydra.sweep.dir={sweep_dir}", env=env)
 
 
-def reference(run_dir, *overrides) -> subprocess.Popen:
+def reference(run_dir, *overrides) -> App:
     """The same run trained here, uninterrupted (``lrprl-train``, one thread, as the jobs)."""
-    cmd = [f"{BIN}/lrprl-train", *SWEEP, *overrides, f"hydra.run.dir={run_dir}"]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return App("lrprl-train", *SWEEP, *overrides, f"hydra.run.dir={run_dir}")
 
 
 def finish(proc, timeout=400) -> str:
@@ -141,12 +138,7 @@ def refs(tmp_path_factory):
 
 
 def report(sweep, out) -> str:
-    rep = subprocess.run(
-        [f"{BIN}/lrprl-report", f"sweeps=[{sweep}]", f"out={out}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    rep = run_app("lrprl-report", f"sweeps=[{sweep}]", f"out={out}")
     assert rep.returncode == 0, rep.stderr[-2000:]
     return (out / "report.md").read_text()
 

@@ -3,21 +3,17 @@ and the report built from them."""
 
 import json
 import os
-import subprocess
-import sys
 
 import pytest
-from helpers import TINY
+from helpers import TINY, run_app
 
 from lrprl.mcap_log import read_log
 
-BIN = os.path.dirname(sys.executable)
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach"]
 
 
 def multirun(sweep_dir, *overrides, timeout=600):
-    cmd = [os.path.join(BIN, "lrprl-train"), "-m", *SWEEP, *overrides, f"hydra.sweep.dir={sweep_dir}"]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    return run_app("lrprl-train", "-m", *SWEEP, *overrides, f"hydra.sweep.dir={sweep_dir}", timeout=timeout)
 
 
 def results(sweep_dir):
@@ -28,8 +24,7 @@ def results(sweep_dir):
 
 
 def report(sweep_dir, out, *extra):
-    cmd = [os.path.join(BIN, "lrprl-report"), f"sweeps=[{sweep_dir}]", f"out={out}", *extra]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    return run_app("lrprl-report", f"sweeps=[{sweep_dir}]", f"out={out}", *extra)
 
 
 def test_joblib_sweep_report_and_a_second_launch_that_runs_nothing(tmp_path):
