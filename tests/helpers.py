@@ -1,6 +1,7 @@
 """Shared helpers: compose the real Hydra config the way lrprl-train does; run the apps."""
 
 import atexit
+import contextlib
 import importlib
 import multiprocessing
 import multiprocessing.process
@@ -117,7 +118,10 @@ class App:
         return _read(self._err)
 
     def send_signal(self, sig) -> None:
-        os.kill(self.pid, sig)
+        """As :meth:`subprocess.Popen.send_signal`: nothing once the app has ended."""
+        if self.poll() is None:
+            with contextlib.suppress(ProcessLookupError):  # (ended since)
+                os.kill(self.pid, sig)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
