@@ -22,53 +22,66 @@ ROOT = Path(__file__).resolve().parents[1]
 EXPLAINED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_explained/relevance.json"))
 
 
-# every MKL path for the MLP agents (the ones a float32 rollout was sensitive for), native for all
-CASES = [(e, "native") for e in EXPLAINED] + [
-    (e, path) for e in EXPLAINED if e.name.startswith("mlp") for path in ("COMPATIBLE", "AVX2")
-]
+MLP = [e for e in EXPLAINED if e.name.startswith("mlp")]  # the ones a float32 rollout was sensitive for
+# MKL reads MKL_CBWR when it loads: one fresh interpreter per forced path explains every MLP agent set
+FORCED = """
+import sys
+from pathlib import Path
+from lrprl.explain import explain
+for agents, out in zip(sys.argv[2::2], sys.argv[3::2]):
+    explain([Path(agents)], Path(out), int(sys.argv[1]), log_to_runs=False)
+"""
 
 
-@pytest.mark.parametrize(
-    "explained,mkl_path", CASES, ids=lambda v: f"{v.parent.name}/{v.name}" if isinstance(v, Path) else v
-)
-def test_committed_agents_explain_again_to_their_committed_relevance(
-    explained, mkl_path, tmp_path, monkeypatch
-):
-    committed = json.loads((explained / "relevance.json").read_text())
-    agents = explained.parent / explained.name.removesuffix("_explained")
-    assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents  # weights alone, no checkpoints
-    assert not list(agents.rglob("checkpoints"))
-    episodes = committed["episodes"]
-    if mkl_path == "native":  # in this process (on whatever path its MKL took: native unless MKL_CBWR)
-        monkeypatch.chdir(ROOT)  # (the run directories as the committed file names them)
-        out = _explain_here(agents.relative_to(ROOT), episodes, tmp_path)
-    else:  # MKL reads MKL_CBWR when it loads: a fresh lrprl-explain
-        cmd = [
-            os.path.join(os.path.dirname(sys.executable), "lrprl-explain"),
-            f"runs=[{agents.relative_to(ROOT)}]",
-            f"episodes={episodes}",
-            "log_to_runs=false",
-            "training=false",
-            f"out={tmp_path}",
-        ]
-        env = {k: v for k, v in os.environ.items() if k != "MKL_CBWR"} | {"MKL_CBWR": mkl_path}
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        out = proc.stdout
-    again = json.loads((tmp_path / "relevance.json").read_text())
-    assert [r["run_dir"] for r in again["per_run"]] == [r["run_dir"] for r in committed["per_run"]]
-    for key in ("relevance", "heatmap", "entity_importance", "joint_importance"):
-        np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
-    assert again["reading"] == committed["reading"]
-    assert again["seed_agreement"] == committed["seed_agreement"]
+@pytest.mark.parametrize("explained", EXPLAINED, ids=lambda e: f"{e.parent.name}/{e.name}")
+def test_committed_agents_explain_again_to_their_committed_relevance(explained, tmp_path, monkeypatch):
+    """On this process's MKL path (native unless MKL_CBWR is set), through the app's own code."""
+    committed, agents = _committed(explained)
+    monkeypatch.chdir(ROOT)  # (the run directories as the committed file names them)
+    out = _explain_here(agents.relative_to(ROOT), committed["episodes"], tmp_path)
+    _same_explanation(json.loads((tmp_path / "relevance.json").read_text()), committed)
     anchor = anchor_of(committed["entities"])  # the goal, or Walker2d's torso
     assert f"seeds: {anchor} the top entity" in out
     assert f"heatmap: {anchor} the top entity" in out
 
 
+@pytest.mark.parametrize("mkl_path", ["COMPATIBLE", "AVX2"])
+def test_committed_mlp_agents_explain_again_to_their_committed_relevance_on_mkls_other_paths(
+    mkl_path, tmp_path
+):
+    """What another x86-64 CPU runs: every MLP agent set re-explained with MKL forced onto a path."""
+    sets = {e: (_committed(e), tmp_path / e.parent.name / e.name) for e in MLP}
+    (episodes,) = {committed["episodes"] for (committed, _), _ in sets.values()}
+    args = [str(a) for (_, agents), out in sets.values() for a in (agents.relative_to(ROOT), out)]
+    env = {k: v for k, v in os.environ.items() if k != "MKL_CBWR"} | {"MKL_CBWR": mkl_path}
+    proc = subprocess.run(
+        [sys.executable, "-c", FORCED, str(episodes), *args],
+        capture_output=True, text=True, timeout=600, cwd=ROOT, env=env,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for (committed, _), out in sets.values():
+        _same_explanation(json.loads((out / "relevance.json").read_text()), committed)
+
+
+def _committed(explained: Path) -> tuple[dict, Path]:
+    """The committed explanation and its agents (their weights alone, no checkpoints)."""
+    agents = explained.parent / explained.name.removesuffix("_explained")
+    assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents
+    assert not list(agents.rglob("checkpoints"))
+    return json.loads((explained / "relevance.json").read_text()), agents
+
+
+def _same_explanation(again: dict, committed: dict) -> None:
+    assert [r["run_dir"] for r in again["per_run"]] == [r["run_dir"] for r in committed["per_run"]]
+    for key in ("relevance", "heatmap", "entity_importance", "joint_importance"):
+        np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
+    assert again["reading"] == committed["reading"]
+    assert again["seed_agreement"] == committed["seed_agreement"]
+
+
 def _explain_here(agents: Path, episodes: int, out: Path) -> str:
     """What ``lrprl-explain runs=[agents] episodes=… log_to_runs=false`` does and prints of the
-    readings, in this process (the CLI itself: the forced MKL paths above and tests/test_explain.py)."""
+    readings, in this process (the CLI itself: tests/test_explain.py)."""
     from lrprl.analysis.heatmap_reading import describe, describe_counts
     from lrprl.apps.schemas import explain_dir
     from lrprl.explain import explain

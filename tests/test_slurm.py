@@ -25,13 +25,14 @@ SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
 SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
 # Reaching the time limit: SLURM warns (USR2) once the time left is under `signal_delay_s`, at its
 # next limit check (every 30 s). A job that is still starting (Python, imports) has no handler yet
-# and dies of it: the test cuts the limit to 1 minute only once the job has checkpointed (it
-# trains), and gives it back once the job is requeued; the warning then comes at the next check,
-# within ~30 s of the cut (measured in the suite: 21 s and 51 s after the job started, at 5550 of
-# 24000 frames). LONG trains 73 s past its first checkpoint alone here (2026-12-19; 13 s to it),
-# so it is still training when the warning comes on a machine twice as fast. (At 32000 frames, job
-# and reference took a fifth of the whole suite's CPU.)
-LONG = ["budget.total_frames=24000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
+# and dies of it: the test cuts the limit only once the job has checkpointed (it trains), to 2
+# minutes past its run time so far (60-120 s left, under the 150 s lead: the warning is due at the
+# next check, and leaves the job a minute to checkpoint however long it took to start), and gives
+# the limit back once the job is requeued. LONG trains 14000 frames past its first checkpoint:
+# ~46 s on the fastest VM measured (3.3 ms a frame, 2026-12-19), so it is still training when the
+# warning comes (<= 31 s after the cut). (At 24000 frames, job and reference took a tenth of the
+# suite's CPU on a slow VM.)
+LONG = ["budget.total_frames=16000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
 
 
 def _why_not() -> str:
@@ -101,6 +102,27 @@ def requeued(sweep, timeout=120):
     while not any("Requeued job" in p.read_text() for p in sweep.glob(".submitit/*/*_log.out")):
         assert time.time() < deadline, f"no job of {sweep} requeued within {timeout}s"
         time.sleep(0.2)
+
+
+def run_minutes(env, job) -> int:
+    """Whole minutes the job has run (``squeue`` ``%M``: ``[[days-]hours:]minutes:seconds``)."""
+    clock = slurm(env, "squeue", "-h", "-j", job, "-o", "%M").strip().replace("-", ":")
+    *rest, minutes, _ = [int(x) for x in clock.split(":")]
+    return minutes + 60 * (rest[-1] if rest else 0) + 1440 * (rest[0] if len(rest) == 2 else 0)
+
+
+def accounted(env, jobs, timeout=120) -> str:
+    """``sacct`` rows (JobIDRaw|ReqMem|ReqCPUS|State) of the jobs once the accounting has them all
+    ended (slurmdbd records a job's end shortly after it leaves the queue)."""
+    deadline = time.time() + timeout
+    while True:
+        acct = slurm(
+            env, "sacct", "-X", "-n", "-P", "-o", "JobIDRaw,ReqMem,ReqCPUS,State", "-j", ",".join(jobs)
+        )
+        if not any(s in acct for s in ("RUNNING", "PENDING", "COMPLETING", "REQUEUED")):
+            return acct
+        assert time.time() < deadline, acct
+        time.sleep(0.5)
 
 
 def drained(env, timeout=300):
@@ -179,9 +201,7 @@ def test_a_sweep_with_an_ensemble_job_and_a_cancelled_one_reports_it_and_a_relau
 
     config = next(iter(runs.values()))["config"]
     lone_gb, pair_gb = job_mem_gb(config), job_mem_gb(config | {"ensemble": {"size": 2, "settings": []}})
-    acct = slurm(
-        cluster, "sacct", "-X", "-n", "-P", "-o", "JobIDRaw,ReqMem,ReqCPUS,State", "-j", ",".join(jobs)
-    )
+    acct = accounted(cluster, jobs)
     rows = (line.split("|") for line in acct.splitlines())  # (-j of an array's first task: all its tasks)
     by_job = {r[0]: r for r in rows if r[0] in jobs}
     assert {r[2] for r in by_job.values()} == {"1"} and {r[3] for r in by_job.values()} == {"COMPLETED"}, acct
@@ -197,14 +217,15 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     sweep, timed = tmp_path / "sweep", tmp_path / "timed"
     short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
     long = launch(
-        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=45"
+        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=150"
     )
     # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: its time
-    # limit cut to 1 minute once it trains (the warning is due), given back once it is requeued
+    # limit cut to 1-2 minutes ahead once it trains (the warning is due), given back once requeued
     slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
     slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
     timed_job = job_of(timed, 0, run_dir(timed, 2))
-    slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=1")
+    limit = run_minutes(cluster, timed_job) + 2
+    slurm(cluster, "scontrol", "update", f"JobId={timed_job}", f"TimeLimit={limit}")
     requeued(timed)
     slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=10")
     logs = finish(short) + finish(long)
