@@ -17,12 +17,9 @@ SLURM_DIR ?= /tmp/lrprl-slurm
 
 install: $(STAMP)
 
-# the packages' bytecode compiled on every core afterwards (pip compiles one file at a time:
-# two thirds of a fresh install's time), as pip does it, a file that does not compile skipped
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(SYSPY) -m venv $(VENV)
-	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install -q --no-compile -c constraints.txt -e '.[dev]'
-	$(PY) -c 'import compileall, sysconfig; compileall.compile_dir(sysconfig.get_path("purelib"), quiet=2, workers=0)'
+	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
 # the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
