@@ -132,6 +132,29 @@ def test_magnitude_gap_by_hand_and_its_exact_permutation_p():
     assert math.isnan(stats.magnitude_gap([1, 0], [-1, -2])["gap"])  # no drop to normalise by
 
 
+@pytest.mark.parametrize("n", [3, 5, 8, 9])
+def test_the_pairings_p_is_scipys_permutation_test(n):
+    """lrprl's exact pairings test (every permutation from one cached table) gives scipy's p to the
+    bit, ties and every alternative included; past n! > 50 000 (n = 9) it is scipy's random test."""
+    rng = np.random.default_rng(n)
+    x = rng.random(n)
+    spearman = lambda b, axis=-1: stats._spearman(np.broadcast_to(x, b.shape), b, axis)  # noqa: E731
+    gap = lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis)  # noqa: E731
+    for y in (
+        rng.random(n),
+        np.round(rng.random(n), 1),
+        x[::-1].copy(),
+        x.copy(),
+    ):  # ties; -1 and +1 extremes
+        for statistic in (spearman, gap):
+            for alternative in ("less", "greater", "two-sided"):
+                scipy_p = sps.permutation_test((y,), statistic, permutation_type="pairings", vectorized=True,
+                                               n_resamples=50_000, alternative=alternative,
+                                               random_state=np.random.default_rng(1)).pvalue  # fmt: skip
+                ours = stats.pairings_p(y, statistic, alternative, np.random.default_rng(1))
+                assert ours == float(scipy_p), (y, alternative)
+
+
 def test_order_p_counts_the_random_orders_as_good():
     assert stats.order_p(3.0, [1, 2, 3, 4]) == pytest.approx(3 / 5)
     assert stats.order_p(9.0, [1, 2]) == pytest.approx(1 / 3)

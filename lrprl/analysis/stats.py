@@ -24,6 +24,8 @@
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -190,16 +192,11 @@ def rank_correlation(importance, drop, n_resamples: int = 2000, seed: int = 0, l
     )
 
     out["ci_low"], out["ci_high"] = _spearman_ci(x, y, n_resamples, seed, level)
-    perm = stats.permutation_test(  # y's order permuted against x: n! pairings
-        (y,),
-        lambda b, axis=-1: _spearman(np.broadcast_to(x, b.shape), b, axis),
-        permutation_type="pairings",
-        vectorized=True,
-        n_resamples=50_000,  # every pairing up to n = 8 (8! = 40 320): the exact test
-        alternative="two-sided",
-        random_state=np.random.default_rng(seed),
-    )
-    out["spearman_permutation_p"] = float(perm.pvalue)
+    rx, ry = stats.rankdata(x), stats.rankdata(y)  # (y permuted ranks as its ranks permuted)
+    out["spearman_permutation_p"] = pairings_p(  # y's order permuted against x
+        ry, lambda b, axis=-1: _pearson(np.broadcast_to(rx, b.shape), b, axis), "two-sided",
+        np.random.default_rng(seed),
+    )  # fmt: skip
     return out
 
 
@@ -227,11 +224,43 @@ def magnitude_gap(importance, drop, n_resamples: int = 2000, seed: int = 0, leve
     boot = stats.bootstrap((x, y), lambda a, b, axis=-1: np.abs(a - b).mean(axis), paired=True, vectorized=True,
                            n_resamples=n_resamples, confidence_level=level, method="percentile", random_state=rng)  # fmt: skip
     out["ci_low"], out["ci_high"] = float(boot.confidence_interval.low), float(boot.confidence_interval.high)
-    perm = stats.permutation_test((y,), lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis),
-                                  permutation_type="pairings", vectorized=True, n_resamples=50_000,
-                                  alternative="less", random_state=rng)  # fmt: skip
-    out["permutation_p"] = float(perm.pvalue)
+    gap = lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis)  # noqa: E731
+    out["permutation_p"] = pairings_p(y, gap, "less", rng)
     return out
+
+
+PAIRINGS_RESAMPLES = 50_000  # every pairing up to n = 8 (8! = 40 320): the exact test
+
+
+def pairings_p(y, statistic, alternative: str, rng, n_resamples: int = PAIRINGS_RESAMPLES) -> float:
+    """The p-value of ``scipy.stats.permutation_test((y,), statistic, permutation_type="pairings",
+    vectorized=True, n_resamples=n_resamples, alternative=alternative, random_state=rng)``.
+
+    Where the ``n!`` pairings can be enumerated (``n! ≤ n_resamples``) the test is exact and this
+    is its null distribution, ``statistic(y[π])`` over every permutation ``π`` (one cached table:
+    scipy builds it from Python tuples at every call, ~50 ms at n = 8), and scipy's p: the share of
+    the null at or below (``less``) / above (``greater``) the observed statistic within scipy's
+    100-eps tolerance for ties; ``two-sided`` twice the smaller, at most 1. Otherwise scipy's own
+    random pairings (tests/test_stats.py holds both to scipy)."""
+    n = y.shape[-1]
+    if math.factorial(n) > n_resamples:
+        return float(stats.permutation_test((y,), statistic, permutation_type="pairings", vectorized=True,
+                                            n_resamples=n_resamples, alternative=alternative, random_state=rng).pvalue)  # fmt: skip
+    observed, null = np.asarray(statistic(y, axis=-1)), statistic(y[_every_pairing(n)], axis=-1)
+    gamma = np.abs(np.finfo(observed.dtype).eps * 100 * observed)
+    less = np.count_nonzero(null <= observed + gamma) / null.size
+    greater = np.count_nonzero(null >= observed - gamma) / null.size
+    return float(
+        min({"less": less, "greater": greater, "two-sided": 2 * min(less, greater)}[alternative], 1.0)
+    )
+
+
+@functools.cache
+def _every_pairing(n: int) -> np.ndarray:
+    """Every permutation of ``range(n)``, one per row (``[n!, n]``, itertools' order)."""
+    table = np.array(list(itertools.permutations(range(n))), dtype=np.intp)
+    table.flags.writeable = False
+    return table
 
 
 def order_p(value: float, random_values) -> float:
@@ -256,7 +285,11 @@ def _spearman_ci(x, y, n_resamples: int, seed: int, level: float) -> tuple[float
 
 def _spearman(a, b, axis=-1):
     """Spearman's ρ along ``axis``: Pearson's r of the ranks."""
-    ra, rb = stats.rankdata(a, axis=axis), stats.rankdata(b, axis=axis)
+    return _pearson(stats.rankdata(a, axis=axis), stats.rankdata(b, axis=axis), axis)
+
+
+def _pearson(ra, rb, axis=-1):
+    """Pearson's r along ``axis``."""
     ra = ra - ra.mean(axis=axis, keepdims=True)
     rb = rb - rb.mean(axis=axis, keepdims=True)
     return (ra * rb).sum(axis) / np.sqrt((ra**2).sum(axis) * (rb**2).sum(axis))
