@@ -224,8 +224,7 @@ def magnitude_gap(importance, drop, n_resamples: int = 2000, seed: int = 0, leve
     boot = stats.bootstrap((x, y), lambda a, b, axis=-1: np.abs(a - b).mean(axis), paired=True, vectorized=True,
                            n_resamples=n_resamples, confidence_level=level, method="percentile", random_state=rng)  # fmt: skip
     out["ci_low"], out["ci_high"] = float(boot.confidence_interval.low), float(boot.confidence_interval.high)
-    gap = lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis)  # noqa: E731
-    out["permutation_p"] = pairings_p(y, gap, "less", rng)
+    out["permutation_p"] = pairings_p(y, lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis), "less", rng)  # fmt: skip
     return out
 
 
