@@ -192,7 +192,7 @@ def rank_correlation(importance, drop, n_resamples: int = 2000, seed: int = 0, l
     )
 
     out["ci_low"], out["ci_high"] = _spearman_ci(x, y, n_resamples, seed, level)
-    rx, ry = stats.rankdata(x), stats.rankdata(y)  # (y permuted ranks as its ranks permuted)
+    rx, ry = stats.rankdata(x), stats.rankdata(y)  # (a permuted y ranks as its ranks permuted: ranked once)
     out["spearman_permutation_p"] = pairings_p(  # y's order permuted against x
         ry, lambda b, axis=-1: _pearson(np.broadcast_to(rx, b.shape), b, axis), "two-sided",
         np.random.default_rng(seed),
