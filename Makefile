@@ -17,9 +17,14 @@ SLURM_DIR ?= /tmp/lrprl-slurm
 
 install: $(STAMP)
 
+# uv installs the pinned packages (downloads, unpacking and the bytecode on every core: ~25 s on
+# 2 cores where pip takes ~60 s); it reads pip's find-links (PIP_FIND_LINKS: a local torch wheel)
+UV := $(VENV)/bin/uv
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(SYSPY) -m venv $(VENV)
-	PIP_CONSTRAINT=$(CURDIR)/constraints.txt $(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	test -x $(UV) || $(PY) -m pip install -q -c constraints.txt uv
+	$(UV) pip install -q --python $(PY) -c constraints.txt --compile-bytecode \
+		$(foreach d,$(PIP_FIND_LINKS),--find-links $(d)) -e '.[dev]'
 	touch $(STAMP)
 
 # the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
