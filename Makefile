@@ -17,14 +17,16 @@ SLURM_DIR ?= /tmp/lrprl-slurm
 
 install: $(STAMP)
 
-# uv installs the pinned packages (downloads, unpacking and the bytecode on every core: ~25 s on
-# 2 cores where pip takes ~60 s); it reads pip's find-links (PIP_FIND_LINKS: a local torch wheel)
+# uv installs the pinned packages (downloads, unpacking and the bytecode on every core: ~27 s on
+# 2 cores where pip takes ~62 s), looking where pip looks for local wheels (a CPU torch wheel):
+# PIP_FIND_LINKS, or pip's own configuration
 UV := $(VENV)/bin/uv
+FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(SYSPY) -m pip config get global.find-links 2>/dev/null))
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(SYSPY) -m venv $(VENV)
 	test -x $(UV) || $(PY) -m pip install -q -c constraints.txt uv
 	$(UV) pip install -q --python $(PY) -c constraints.txt --compile-bytecode \
-		$(foreach d,$(PIP_FIND_LINKS),--find-links $(d)) -e '.[dev]'
+		$(foreach d,$(FIND_LINKS),--find-links $(d)) -e '.[dev]'
 	touch $(STAMP)
 
 # the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
