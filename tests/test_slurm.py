@@ -6,9 +6,12 @@ They run where the cluster can start: as root with SLURM installed, or with ``LR
 with the reason; ``LRPRL_SLURM=required`` turns a skip into a failure.
 """
 
+import contextlib
 import json
 import os
+import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -24,15 +27,13 @@ SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
 SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
 # Reaching the time limit: SLURM warns (USR2) once the time left is under `signal_delay_s`, at its
-# next limit check (every 30 s). A job that is still starting (Python, imports) has no handler yet
-# and dies of it: the test cuts the limit only once the job has checkpointed (it trains), to 2
-# minutes past its run time so far (60-120 s left, under the 150 s lead: the warning is due at the
-# next check, and leaves the job a minute to checkpoint however long it took to start), and gives
-# the limit back once the job is requeued. LONG trains 14000 frames past its first checkpoint:
-# ~46 s on the fastest VM measured (3.3 ms a frame, 2026-12-19), so it is still training when the
-# warning comes (<= 31 s after the cut). (At 24000 frames, job and reference took a tenth of the
-# suite's CPU on a slow VM.)
-LONG = ["budget.total_frames=16000", "budget.eval_every=8000", "budget.checkpoint_every=2000"]
+# next limit check (every 30 s, hard-coded in slurmctld). The test cuts the limit once the job has
+# checkpointed, to 2 minutes past its run time so far (60-120 s left, under the 150 s lead: the
+# warning is due at the next check, and leaves the job a minute to checkpoint), its Python stopped
+# (SIGSTOP) until the warning comes (slurmstepd continues it), so that the job need not train
+# through the wait to be still running then; the limit is given back once the job is requeued.
+# (Training through the wait took LONG 16000 frames and its reference as many: a sixth of the suite's CPU.)
+LONG = ["budget.total_frames=6000", "budget.eval_every=3000", "budget.checkpoint_every=1000"]
 
 
 def _why_not() -> str:
@@ -101,6 +102,50 @@ def requeued(sweep, timeout=120):
     deadline = time.time() + timeout
     while not any("Requeued job" in p.read_text() for p in sweep.glob(".submitit/*/*_log.out")):
         assert time.time() < deadline, f"no job of {sweep} requeued within {timeout}s"
+        time.sleep(0.2)
+
+
+def job_python(sweep) -> int:
+    """The PID of the sweep's running job's Python (submitit's ``_submit`` of ``sweep``; not srun)."""
+    for proc in Path("/proc").iterdir():
+        try:
+            argv = (proc / "cmdline").read_bytes().decode().split("\0")
+        except (OSError, ValueError):  # (not a process, or it ended)
+            continue
+        mine = any(str(sweep) in a for a in argv)
+        if mine and "submitit.core._submit" in argv and Path(argv[0]).name.startswith("python"):
+            return int(proc.name)
+    raise AssertionError(f"no job of {sweep} runs")
+
+
+def _status(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return "State:\tX (ended)"
+
+
+def stop(pid: int) -> None:
+    """SIGSTOP the process, and wait until it is stopped."""
+    os.kill(pid, signal.SIGSTOP)
+    while re.search(r"State:\s*([A-Z])", _status(pid)).group(1) not in "TX":
+        time.sleep(0.01)
+
+
+def warned(pid: int, timeout=120) -> None:
+    """Wait until the scheduler's warning (USR2) reaches the stopped process: slurmstepd sends a
+    stopped task SIGCONT with it (as it does a suspended job's); where USR2 only waits (pending in
+    /proc), continue it here."""
+    deadline = time.time() + timeout
+    while True:
+        status = _status(pid)
+        if re.search(r"State:\s*([A-Z])", status).group(1) != "T":
+            return  # continued by the scheduler
+        masks = (int(m, 16) for m in re.findall(r"(?:SigPnd|ShdPnd):\s*(\w+)", status))
+        if any(m >> (signal.SIGUSR2 - 1) & 1 for m in masks):
+            os.kill(pid, signal.SIGCONT)
+            return
+        assert time.time() < deadline, f"no warning reached {pid} within {timeout}s"
         time.sleep(0.2)
 
 
@@ -219,13 +264,21 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     long = launch(
         cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=150"
     )
-    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: its time
-    # limit cut to 1-2 minutes ahead once it trains (the warning is due), given back once requeued
+    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: stopped once
+    # it has checkpointed, its time limit cut to 1-2 minutes ahead (the warning is due at the next
+    # check), continued once the warning waits for it, the limit given back once it is requeued
     slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
     slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
     timed_job = job_of(timed, 0, run_dir(timed, 2))
-    limit = run_minutes(cluster, timed_job) + 2
-    slurm(cluster, "scontrol", "update", f"JobId={timed_job}", f"TimeLimit={limit}")
+    python = job_python(timed)
+    stop(python)
+    try:
+        limit = run_minutes(cluster, timed_job) + 2
+        slurm(cluster, "scontrol", "update", f"JobId={timed_job}", f"TimeLimit={limit}")
+        warned(python)  # at slurmctld's next limit check
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(python, signal.SIGCONT)
     requeued(timed)
     slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=10")
     logs = finish(short) + finish(long)
