@@ -22,17 +22,10 @@ def _seed():
 
 
 def pytest_collection_modifyitems(config, items):
-    """``slow`` is every test not marked ``fast`` (``make test-slow``, ``-m slow``). The SLURM
-    module runs first (one worker's ~2 minutes, much of it waiting on the cluster, while the other
-    worker runs the rest), then the other slow ones (in their order), so that on ``-n`` workers the
-    many short ones fill in at the end rather than a long one running alone there (xdist hands
-    tests out in this order)."""
+    """``slow`` is every test not marked ``fast`` (``make test-slow``, ``-m slow``); the slow ones
+    run first (in their order), so that on ``-n`` workers the many short ones fill in at the end
+    rather than a long one running alone there (xdist hands tests out in this order)."""
     for item in items:
         if item.get_closest_marker("fast") is None:
             item.add_marker(pytest.mark.slow)
-    items.sort(
-        key=lambda item: (
-            item.get_closest_marker("slurm") is None,
-            item.get_closest_marker("fast") is not None,
-        )
-    )
+    items.sort(key=lambda item: item.get_closest_marker("fast") is not None)
