@@ -118,17 +118,19 @@ def job_python(sweep) -> int:
     raise AssertionError(f"no job of {sweep} runs")
 
 
-def _status(pid: int) -> str:
+def _status(pid: int) -> tuple[str, str]:
+    """The process's state letter (``T``: stopped; ``X``: ended) and its /proc status."""
     try:
-        return Path(f"/proc/{pid}/status").read_text()
+        status = Path(f"/proc/{pid}/status").read_text()
     except FileNotFoundError:
-        return "State:\tX (ended)"
+        return "X", ""
+    return re.search(r"State:\s*([A-Z])", status).group(1), status
 
 
 def stop(pid: int) -> None:
     """SIGSTOP the process, and wait until it is stopped."""
     os.kill(pid, signal.SIGSTOP)
-    while re.search(r"State:\s*([A-Z])", _status(pid)).group(1) not in "TX":
+    while _status(pid)[0] not in "TX":
         time.sleep(0.01)
 
 
@@ -138,8 +140,8 @@ def warned(pid: int, timeout=120) -> None:
     /proc), continue it here."""
     deadline = time.time() + timeout
     while True:
-        status = _status(pid)
-        if re.search(r"State:\s*([A-Z])", status).group(1) != "T":
+        state, status = _status(pid)
+        if state != "T":
             return  # continued by the scheduler
         masks = (int(m, 16) for m in re.findall(r"(?:SigPnd|ShdPnd):\s*(\w+)", status))
         if any(m >> (signal.SIGUSR2 - 1) & 1 for m in masks):
