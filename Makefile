@@ -25,7 +25,7 @@ FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(SYSPY) -m pip config get global.fi
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(SYSPY) -m venv $(VENV)
 	test -x $(UV) || $(PY) -m pip install -q -c constraints.txt uv
-	$(UV) pip install -q --python $(PY) -c constraints.txt --compile-bytecode \
+	$(UV) pip install -q --python $(PY) -c constraints.txt -b constraints.txt --compile-bytecode \
 		$(foreach d,$(FIND_LINKS),--find-links $(d)) -e '.[dev]'
 	touch $(STAMP)
 
