@@ -41,6 +41,7 @@ CASES = {  # name: (net overrides, K)
     "mlp64x40": (["net=mlp", "net.mlp_hidden=[64,64]"], 40),
     "mlp256x8": (["net=mlp", "net.mlp_hidden=[256,256]"], 8),
     "gn64x3": (["net=gn", "net.gn_hidden=[64,32]"], 3),
+    "gn64x1": (["net=gn", "net.gn_hidden=[64,32]"], 1),
     "mlp256x1": (["net=mlp", "net.mlp_hidden=[256,256]"], 1),
 }
 

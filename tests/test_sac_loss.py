@@ -30,18 +30,18 @@ def into_sacloss(ref: SACLoss, q1, q2) -> None:
             ref.target_qvalue_network_params.get(key).data[twin].copy_(ours[match])
 
 
-@pytest.mark.parametrize("net", ["mlp", "gn"])
-def test_the_stacked_loss_is_torchrls_sacloss(net):
+@pytest.mark.parametrize("net,members", [("mlp", 2), ("gn", 2), ("gn", 1)])
+def test_the_stacked_loss_is_torchrls_sacloss(net, members):
     """Same batch, same draws: member 0's losses equal SACLoss's at each of 3 Adam + SoftUpdate
     steps, and afterwards its parameters, targets, temperature and Adam moments do too; member 1
-    (other nets, other data) does not disturb it."""
+    (other nets, other data) does not disturb it. A lone member (``members=1``: the GN policy
+    without vmap, lrprl.sac.member_axis) is SACLoss too."""
     torch.manual_seed(0)
     env = make_env("walker2d", obs="graph" if net == "gn" else "flat")
     (actor, q1, q2), (other, o1, o2) = nets(env, net), nets(env, net)
     policy = [a.module[0].module for a in (actor, other)]
-    loss = StackedSACLoss(
-        policy, [(q1.module, q2.module), (o1.module, o2.module)], obs_keys(net), target_entropy=-6
-    )
+    twins = [(q1.module, q2.module), (o1.module, o2.module)]
+    loss = StackedSACLoss(policy[:members], twins[:members], obs_keys(net), target_entropy=-6)
     loss.make_value_estimator(gamma=0.99)
     target, optimizer = (
         SoftUpdate(loss, tau=0.005),
@@ -65,7 +65,7 @@ def test_the_stacked_loss_is_torchrls_sacloss(net):
             torch.randn_like(mine["noise"]),
             torch.randn_like(mine["noise"]),
         )
-        out = loss(torch.stack([mine, theirs]))
+        out = loss(torch.stack([mine, theirs][:members]))
         for key in METRICS:
             assert out[key][0].item() == pytest.approx(expected[key].item(), rel=1e-6, abs=1e-6), key
         (expected["loss_actor"] + expected["loss_qvalue"] + expected["loss_alpha"]).backward()

@@ -33,7 +33,7 @@ SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoin
 # (SIGSTOP) until the warning comes (slurmstepd continues it), so that the job need not train
 # through the wait to be still running then; the limit is given back once the job is requeued.
 # (Training through the wait took LONG 16000 frames and its reference as many: a sixth of the suite's CPU.)
-LONG = ["budget.total_frames=6000", "budget.eval_every=3000", "budget.checkpoint_every=1000"]
+LONG = ["budget.total_frames=3000", "budget.eval_every=1500", "budget.checkpoint_every=500"]
 
 
 def _why_not() -> str:

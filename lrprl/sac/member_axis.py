@@ -7,7 +7,9 @@ a leading dim, applied to inputs ``[G, B, …]`` in one call.
 * :class:`MemberAxisNet` calls the module on stacked parameters: a TorchRL ``MLP``
   (``Linear``/``ReLU`` alternating) as one ``baddbmm`` per layer, ``h ← ReLU(h Wᵀ + b)`` (no ReLU
   after the last); any other module (the GN) through ``torch.vmap`` of
-  ``torch.func.functional_call``. Both are the module's own arithmetic, member by member.
+  ``torch.func.functional_call`` (G = 1, a lone run's policy: the ``functional_call`` alone,
+  vmap's wrapping costs more than the small GN's arithmetic). All are the module's own
+  arithmetic, member by member.
 """
 
 from __future__ import annotations
@@ -82,6 +84,9 @@ class MemberAxisNet:
         def one(params, *x):
             return functional_call(module, dict(zip([n for n, _ in mine], params)), x)
 
+        if inputs[0].shape[0] == 1:  # one set: the call itself (module docstring)
+            out = one([t[0] for _, t in mine], *(x[0] for x in inputs))
+            return tuple(o.unsqueeze(0) for o in out) if isinstance(out, tuple) else out.unsqueeze(0)
         return torch.vmap(one)([t for _, t in mine], *inputs)
 
 
