@@ -25,15 +25,16 @@ pytestmark = [pytest.mark.slurm, pytest.mark.xdist_group("slurm")]  # one worker
 CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach", "env.gravity_compensation=true"]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1"]
-SHORT = ["budget.total_frames=2000", "budget.eval_every=1000", "budget.checkpoint_every=500"]
-# Reaching the time limit: SLURM warns (USR2) once the time left is under `signal_delay_s`, at its
-# next limit check (every 30 s, hard-coded in slurmctld). The test cuts the limit once the job has
-# checkpointed, to 2 minutes past its run time so far (60-120 s left, under the 150 s lead: the
-# warning is due at the next check, and leaves the job a minute to checkpoint), its Python stopped
-# (SIGSTOP) until the warning comes (slurmstepd continues it), so that the job need not train
-# through the wait to be still running then; the limit is given back once the job is requeued.
-# (Training through the wait took LONG 16000 frames and its reference as many: a sixth of the suite's CPU.)
-LONG = ["budget.total_frames=3000", "budget.eval_every=1500", "budget.checkpoint_every=500"]
+# Every interrupted job is stopped (SIGSTOP) once it has checkpointed, then interrupted — cancelled,
+# warned (USR2), requeued, or its time limit cut — and slurmstepd continues it with the signal (as
+# it does a suspended job's), so that a job need not still be training when the interruption
+# reaches it: the runs are as short as a checkpoint and a resume need. Reaching the time limit:
+# SLURM warns (USR2) once the time left is under `signal_delay_s`, at its next limit check (every
+# 30 s, hard-coded in slurmctld); the test cuts the limit to 2 minutes past the job's run time so
+# far (60-120 s left, under the 150 s lead: the warning is due at the next check, and leaves the
+# job a minute to checkpoint), and gives it back once the job is requeued. (Training through the
+# waits took 2000 frames per run, and 16000 for the time limit.)
+SHORT = ["budget.total_frames=1000", "budget.eval_every=500", "budget.checkpoint_every=250"]
 
 
 def _why_not() -> str:
@@ -83,18 +84,13 @@ def result(run_dir) -> dict:
     return json.loads((Path(run_dir) / "result.json").read_text())
 
 
-def job_of(sweep, index: int, run_dir, timeout=180) -> str:
+def checkpointed(sweep, index: int, run_dir) -> str | None:
     """The array task ``<array>_<index>`` of the sweep (Hydra's job ``index``; a sweep of one job
-    is a plain job), once it has written its first checkpoint of ``run_dir``."""
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        tasks = list(sweep.glob(f".submitit/*_{index}")) or [
-            t for t in sweep.glob(".submitit/*") if "_" not in t.name
-        ]
-        if tasks and list((Path(run_dir) / "checkpoints").glob("0*")):
-            return tasks[0].name
-        time.sleep(0.2)
-    raise AssertionError(f"{run_dir} wrote no checkpoint within {timeout}s")
+    is a plain job) once it has written its first checkpoint of ``run_dir``; else None."""
+    tasks = list(sweep.glob(f".submitit/*_{index}")) or [
+        t for t in sweep.glob(".submitit/*") if "_" not in t.name
+    ]
+    return tasks[0].name if tasks and list((Path(run_dir) / "checkpoints").glob("0*")) else None
 
 
 def requeued(sweep, timeout=120):
@@ -105,17 +101,22 @@ def requeued(sweep, timeout=120):
         time.sleep(0.2)
 
 
-def job_python(sweep) -> int:
-    """The PID of the sweep's running job's Python (submitit's ``_submit`` of ``sweep``; not srun)."""
+def job_python(job: str) -> int:
+    """The PID of the job's Python (submitit's ``_submit``, not srun): the array task ``<array>_<index>``
+    (its SLURM_ARRAY_JOB_ID and SLURM_ARRAY_TASK_ID) or the plain job (its SLURM_JOB_ID)."""
+    array, _, index = job.partition("_")
+    mine = (
+        {f"SLURM_ARRAY_JOB_ID={array}", f"SLURM_ARRAY_TASK_ID={index}"} if index else {f"SLURM_JOB_ID={job}"}
+    )
     for proc in Path("/proc").iterdir():
         try:
             argv = (proc / "cmdline").read_bytes().decode().split("\0")
+            if "submitit.core._submit" in argv and Path(argv[0]).name.startswith("python"):
+                if mine <= set((proc / "environ").read_bytes().decode().split("\0")):
+                    return int(proc.name)
         except (OSError, ValueError):  # (not a process, or it ended)
             continue
-        mine = any(str(sweep) in a for a in argv)
-        if mine and "submitit.core._submit" in argv and Path(argv[0]).name.startswith("python"):
-            return int(proc.name)
-    raise AssertionError(f"no job of {sweep} runs")
+    raise AssertionError(f"job {job}'s Python is not running")
 
 
 def _status(pid: int) -> tuple[str, str]:
@@ -127,28 +128,55 @@ def _status(pid: int) -> tuple[str, str]:
     return re.search(r"State:\s*([A-Z])", status).group(1), status
 
 
-def stop(pid: int) -> None:
-    """SIGSTOP the process, and wait until it is stopped."""
+@contextlib.contextmanager
+def stopped(job: str):
+    """The job's Python stopped (SIGSTOP) inside the block, continued after it."""
+    pid = job_python(job)
     os.kill(pid, signal.SIGSTOP)
     while _status(pid)[0] not in "TX":
         time.sleep(0.01)
+    try:
+        yield pid
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGCONT)
 
 
-def warned(pid: int, timeout=120) -> None:
-    """Wait until the scheduler's warning (USR2) reaches the stopped process: slurmstepd sends a
-    stopped task SIGCONT with it (as it does a suspended job's); where USR2 only waits (pending in
-    /proc), continue it here."""
+def signalled(pid: int, sig: signal.Signals, timeout=120) -> None:
+    """Wait until the scheduler's ``sig`` reaches the stopped process: slurmstepd sends a stopped
+    task SIGCONT with it; where it only waits (pending in /proc), continue the process here."""
     deadline = time.time() + timeout
     while True:
         state, status = _status(pid)
         if state != "T":
-            return  # continued by the scheduler
+            return  # continued by the scheduler (or ended)
         masks = (int(m, 16) for m in re.findall(r"(?:SigPnd|ShdPnd):\s*(\w+)", status))
-        if any(m >> (signal.SIGUSR2 - 1) & 1 for m in masks):
+        if any(m >> (sig - 1) & 1 for m in masks):
             os.kill(pid, signal.SIGCONT)
             return
-        assert time.time() < deadline, f"no warning reached {pid} within {timeout}s"
-        time.sleep(0.2)
+        assert time.time() < deadline, f"no {sig.name} reached {pid} within {timeout}s"
+        time.sleep(0.1)
+
+
+def stop_once_checkpointed(held: contextlib.ExitStack, *jobs, timeout=180) -> list[tuple[str, int]]:
+    """Each ``(sweep, index, run_dir)`` job stopped (:func:`stopped`, until ``held`` closes) as
+    soon as it has checkpointed, all watched at once: ``[(job id, its Python's PID)]``."""
+    found, deadline = {}, time.time() + timeout
+    while len(found) < len(jobs):
+        for n, job in enumerate(jobs):
+            if n not in found and (name := checkpointed(*job)):
+                found[n] = name, held.enter_context(stopped(name))
+        assert time.time() < deadline, (
+            f"no checkpoint within {timeout}s: {[j for n, j in enumerate(jobs) if n not in found]}"
+        )
+        time.sleep(0.05)
+    return [found[n] for n in range(len(jobs))]
+
+
+def interrupt(env, job: str, pid: int, sig: signal.Signals, *command) -> None:
+    """The SLURM ``command`` on the stopped ``job``, and the wait until its ``sig`` reaches it."""
+    slurm(env, *command, job)
+    signalled(pid, sig)
 
 
 def run_minutes(env, job) -> int:
@@ -192,10 +220,10 @@ def run_dir(sweep, seed, tag="standard"):
 
 @pytest.fixture(scope="module")
 def refs(tmp_path_factory):
-    """Uninterrupted runs of the configs the tests interrupt: seeds 0, 1 (SHORT), 2 (LONG)."""
+    """Uninterrupted runs of the configs the tests interrupt: seeds 0, 1, 2."""
     root = tmp_path_factory.mktemp("reference")
     pair = reference(root, *SHORT, "seed=0", "ensemble.size=2")  # as a pack (a member is its lone run)
-    procs = {0: pair, 1: pair, 2: reference(root / "standard/seed2", *LONG, "seed=2")}
+    procs = {0: pair, 1: pair, 2: reference(root / "standard/seed2", *SHORT, "seed=2")}
 
     def result_of(seed):
         assert procs[seed].wait(timeout=400) == 0, finish(procs[seed])
@@ -219,7 +247,13 @@ def test_a_sweep_with_an_ensemble_job_and_a_cancelled_one_reports_it_and_a_relau
     # 2 settings x 2 seeds: standard as two lone jobs, occlude:goal as one job of both seeds
     lone = launch(cluster, sweep, *SHORT, "seed=0,1", "setting=standard")
     pair = launch(cluster, sweep, *SHORT, "seed=0", "ensemble.size=2", "setting=occlude:goal")
-    slurm(cluster, "scancel", job_of(sweep, 0, run_dir(sweep, 0)))  # standard seed 0, mid-run
+    with contextlib.ExitStack() as held:  # standard seed 0, mid-run
+        interrupt(
+            cluster,
+            *stop_once_checkpointed(held, (sweep, 0, run_dir(sweep, 0)))[0],
+            signal.SIGTERM,
+            "scancel",
+        )
     out = finish(lone) + finish(pair)
     assert "Submitit 'slurm'" in out and pair.returncode == 0, out[-3000:]
     assert lone.returncode != 0  # the launcher reports the cancelled job; its mate went on
@@ -264,23 +298,20 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     sweep, timed = tmp_path / "sweep", tmp_path / "timed"
     short = launch(cluster, sweep, *SHORT, "seed=0,1", "hydra.launcher.timeout_min=10")
     long = launch(
-        cluster, timed, *LONG, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=150"
+        cluster, timed, *SHORT, "seed=2", "hydra.launcher.timeout_min=10", "hydra.launcher.signal_delay_s=150"
     )
-    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: stopped once
-    # it has checkpointed, its time limit cut to 1-2 minutes ahead (the warning is due at the next
-    # check), continued once the warning waits for it, the limit given back once it is requeued
-    slurm(cluster, "scancel", "--signal=USR2", job_of(sweep, 0, run_dir(sweep, 0)))
-    slurm(cluster, "scontrol", "requeue", job_of(sweep, 1, run_dir(sweep, 1)))
-    timed_job = job_of(timed, 0, run_dir(timed, 2))
-    python = job_python(timed)
-    stop(python)
-    try:
+    # seed 0: warned (USR2, as a preemption); seed 1: requeued by the scheduler; seed 2: its time
+    # limit cut to 1-2 minutes ahead (the warning is due at the next check), given back once it is
+    # requeued; each stopped from its first checkpoint until the signal reaches it
+    with contextlib.ExitStack() as held:
+        warn, requeue, (timed_job, python) = stop_once_checkpointed(
+            held, (sweep, 0, run_dir(sweep, 0)), (sweep, 1, run_dir(sweep, 1)), (timed, 0, run_dir(timed, 2))
+        )
+        interrupt(cluster, *warn, signal.SIGUSR2, "scancel", "--signal=USR2")
+        interrupt(cluster, *requeue, signal.SIGTERM, "scontrol", "requeue")
         limit = run_minutes(cluster, timed_job) + 2
         slurm(cluster, "scontrol", "update", f"JobId={timed_job}", f"TimeLimit={limit}")
-        warned(python)  # at slurmctld's next limit check
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(python, signal.SIGCONT)
+        signalled(python, signal.SIGUSR2)  # at slurmctld's next limit check
     requeued(timed)
     slurm(cluster, "scontrol", "update", f"JobId={timed_job}", "TimeLimit=10")
     logs = finish(short) + finish(long)
