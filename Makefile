@@ -17,16 +17,26 @@ SLURM_DIR ?= /tmp/lrprl-slurm
 
 install: $(STAMP)
 
-# uv installs the pinned packages (downloads, unpacking and the bytecode on every core: ~27 s on
-# 2 cores where pip takes ~62 s), looking where pip looks for local wheels (a CPU torch wheel):
-# PIP_FIND_LINKS, or pip's own configuration
+# uv installs the pinned packages (downloads and unpacking on every core), looking where pip looks
+# for local wheels (a CPU torch wheel): PIP_FIND_LINKS, or pip's own configuration. Then two
+# interpreters at once import what the apps and the tests import — the torch side, and the rest
+# (the reports, the launchers, pytest) — which writes the bytecode of those ~4 400 modules, where
+# compiling all 15 600 files of the venv (uv --compile-bytecode) took twice as long; anything else
+# is compiled when first imported.
 UV := $(VENV)/bin/uv
 FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(SYSPY) -m pip config get global.find-links 2>/dev/null))
+IMPORT = PYTHONDONTWRITEBYTECODE= $(PY) -c 'import importlib, sys; [importlib.import_module(m) for m in sys.argv[1:]]'
+WITH_TORCH := lrprl.sac lrprl.explain lrprl.faithfulness lrprl.attribution lrprl.render
+WITHOUT_TORCH := lrprl.apps.train lrprl.apps.explain lrprl.apps.faithfulness lrprl.apps.report \
+	lrprl.apps.video lrprl.apps.inspect lrprl.analysis.report lrprl.envs.entities \
+	submitit hydra_plugins.hydra_joblib_launcher.joblib_launcher \
+	hydra_plugins.hydra_submitit_launcher.submitit_launcher statsmodels.api scipy.stats pytest xdist
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(SYSPY) -m venv $(VENV)
 	test -x $(UV) || $(PY) -m pip install -q -c constraints.txt uv
-	$(UV) pip install -q --python $(PY) -c constraints.txt -b constraints.txt --compile-bytecode \
+	$(UV) pip install -q --python $(PY) -c constraints.txt -b constraints.txt \
 		$(foreach d,$(FIND_LINKS),--find-links $(d)) -e '.[dev]'
+	$(IMPORT) $(WITH_TORCH) & torch=$$!; $(IMPORT) $(WITHOUT_TORCH) && wait $$torch
 	touch $(STAMP)
 
 # the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
