@@ -248,12 +248,8 @@ def test_a_sweep_with_an_ensemble_job_and_a_cancelled_one_reports_it_and_a_relau
     lone = launch(cluster, sweep, *SHORT, "seed=0,1", "setting=standard")
     pair = launch(cluster, sweep, *SHORT, "seed=0", "ensemble.size=2", "setting=occlude:goal")
     with contextlib.ExitStack() as held:  # standard seed 0, mid-run
-        interrupt(
-            cluster,
-            *stop_once_checkpointed(held, (sweep, 0, run_dir(sweep, 0)))[0],
-            signal.SIGTERM,
-            "scancel",
-        )
+        ((job, pid),) = stop_once_checkpointed(held, (sweep, 0, run_dir(sweep, 0)))
+        interrupt(cluster, job, pid, signal.SIGTERM, "scancel")
     out = finish(lone) + finish(pair)
     assert "Submitit 'slurm'" in out and pair.returncode == 0, out[-3000:]
     assert lone.returncode != 0  # the launcher reports the cancelled job; its mate went on
