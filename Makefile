@@ -20,9 +20,9 @@ install: $(STAMP)
 # uv installs the pinned packages (downloads and unpacking on every core), looking where pip looks
 # for local wheels (a CPU torch wheel): PIP_FIND_LINKS, or pip's own configuration. Then two
 # interpreters at once import what the apps and the tests import — the torch side, and the rest
-# (the reports, the launchers, pytest) — which writes the bytecode of those ~4 400 modules, where
-# compiling all 15 600 files of the venv (uv --compile-bytecode) took twice as long; anything else
-# is compiled when first imported.
+# (the reports, the launchers, pytest) — which writes the bytecode of those ~4 400 modules of the
+# venv's 15 600 (anything else is compiled when first imported): a fresh install took 24 s on 2
+# cores, 32 s with uv compiling every file (--compile-bytecode).
 UV := $(VENV)/bin/uv
 FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(SYSPY) -m pip config get global.find-links 2>/dev/null))
 IMPORT = PYTHONDONTWRITEBYTECODE= $(PY) -c 'import importlib, sys; [importlib.import_module(m) for m in sys.argv[1:]]'
