@@ -23,6 +23,11 @@ class NetKind(Enum):
     mlp = "mlp"
 
 
+class GNBlockKind(Enum):
+    simplified = "simplified"  # the paper's: φe(e), φv([v, ρin, ρout])
+    full = "full"  # Battaglia et al.'s: φe([e, v_s, v_r, u]), φv([v, ρin, ρout, u])
+
+
 class AblationKind(Enum):
     standard = "standard"
     occlude = "occlude"
@@ -50,8 +55,15 @@ class EnvConfig:
 @dataclass
 class NetConfig:
     kind: NetKind = NetKind.gn
-    gn_hidden: list[int] = field(default_factory=lambda: [256, 128])
+    gn_hidden: list[int] = field(default_factory=lambda: [256, 128])  # one width per GN block
     mlp_hidden: list[int] = field(default_factory=lambda: [256, 256])
+    # the GN's variants (lrprl.nets.gn.GraphNetwork); the defaults are the paper's network
+    gn_block: GNBlockKind = GNBlockKind.simplified
+    # global: actions from the pooled globals (the paper's; invariant); joint: each action from its
+    # joint's edge, end nodes and the pooled globals (equivariant)
+    gn_readout: str = "global"
+    gn_identity: bool = False  # a one-hot identity per edge (entity) in its features
+    critic: NetKind | None = None  # null: the actor's kind; mlp: a GN actor with the MLP critic
 
 
 @dataclass
@@ -296,10 +308,11 @@ def check_train(config: dict) -> None:
         (0 < sac["gamma"] <= 1 and 0 < sac["tau"] <= 1, "sac.gamma and sac.tau must be in (0, 1]"),
         (sac["utd"] > 0 and sac["alpha_init"] > 0, "sac.utd and sac.alpha_init must be > 0"),
         (
-            len(net["gn_hidden"]) == 2 and min(net["gn_hidden"]) >= 1,
-            "net.gn_hidden must be two widths >= 1, e.g. [256,128]",
+            len(net["gn_hidden"]) >= 1 and min(net["gn_hidden"]) >= 1,
+            "net.gn_hidden must be one or more widths >= 1 (one per GN block), e.g. [256,128]",
         ),
         (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
+        (net.get("gn_readout", "global") in ("global", "joint"), "net.gn_readout must be global or joint"),
         (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
         (config.get("init_buffer", "empty") in ("empty", "keep"), "init_buffer must be empty or keep"),
         (config.get("ensemble", {}).get("size", 1) >= 1, "ensemble.size must be >= 1"),

@@ -34,7 +34,7 @@ from lrprl.lrp.algorithm import (
     scores,
 )
 from lrprl.mcap_log import read_log, rewrite_log
-from lrprl.nets.builders import build_actor
+from lrprl.nets.builders import build_actor, net_options
 from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, done_runs, find_runs, policy_problem, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
@@ -54,9 +54,7 @@ def load_policy(run_dir: Path, device="cpu"):
         raise checkpoint.CheckpointError(problem)
     env = make_env(**env_kwargs(config))
     net = config["net"]
-    actor = build_actor(
-        net["kind"], env.entity_graph, env.action_spec, tuple(net["gn_hidden"]), tuple(net["mlp_hidden"])
-    )
+    actor = build_actor(net["kind"], env.entity_graph, env.action_spec, **net_options(net))
     env.close()
     if ckpt is None:
         path = Path(run_dir) / POLICY

@@ -42,7 +42,13 @@ STATUSES = ("running", "done", "diverged", "failed", "preempted", "terminated")
 UNHASHED = ("progress", "ensemble")  # config fields that do not change the result
 # fields added after runs were made, hashed only when set: at their default, a run made before
 # they existed keeps its hash (and resumes)
-HASHED_WHEN_SET = {("sac", "target_entropy"): None}
+HASHED_WHEN_SET = {
+    ("sac", "target_entropy"): None,
+    ("net", "gn_block"): "simplified",
+    ("net", "gn_readout"): "global",
+    ("net", "gn_identity"): False,
+    ("net", "critic"): None,
+}
 
 
 class RunDirConflict(RuntimeError):

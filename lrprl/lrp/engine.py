@@ -1,35 +1,33 @@
 """The LRP engine: relevance of every action element to every input feature, batched.
 
-``LRP(actor, graph, rule)(td)`` runs the policy once on a batch of states (hooks record each
-layer's input and output), seeds the relevance at the mean head before the tanh, ``r^(i) = μ ⊙ e_i``
-(paper eq. 6; ``seed_at="mean"``, as the authors' code) or at the executed action
-``r^(i) = tanh(μ) ⊙ e_i`` (``seed_at="action"``, Algorithm 1's ``a_t``; the tanh is elementwise,
-so it passes relevance) for all h actions at once, and propagates it layer by layer with the rules of
-:mod:`lrprl.lrp.rules` (paper eq. 7):
-
-GN policy (reverse of :class:`~lrprl.nets.gn.GraphNetwork`)::
-
-    loc head (φu)  ─► [u', ρv→u(V''), ρe→u(E'')]      cat splits
-    ρv→u, ρe→u     ─► V'', E''                          proportional (mean aggregation)
-    block 2 φv     ─► [V', ρin(E''), ρout(E'')]         then ρin, ρout ─► E''
-    block 2 φe     ─► E'
-    block 1 φu     ─► [u, ρv→u(V'), ρe→u(E')]  ─► V', E'
-    block 1 φv     ─► [V, ρin(E'), ρout(E')]   ─► E'
-    block 1 φe     ─► E    (the input edge features; ReLUs pass relevance unchanged)
-
-MLP policy: the Linear layers in reverse, relevance seeded on the ``loc`` half of the output.
+``LRP(actor, graph, rule)(td)`` runs the policy once on a batch of states with a rule attached to
+each of its modules by type (:mod:`lrprl.lrp.composites`: Linear → the rule, a GN mean
+aggregation → its proportional rule, activations pass), seeds the relevance at the mean head
+before the tanh, ``r^(i) = μ ⊙ e_i`` (paper eq. 6; ``seed_at="mean"``, as the authors' code) or
+at the executed action ``r^(i) = tanh(μ) ⊙ e_i`` (``seed_at="action"``, Algorithm 1's ``a_t``;
+the tanh is elementwise, so it passes relevance) for all h actions at once, and propagates it
+back through the network's own graph (:mod:`lrprl.lrp.hooks`: ``cat`` splits it, an index
+scatters it back, a broadcast sums it; paper eq. 7). No architecture is written out here: any
+GN variant (:class:`~lrprl.nets.gn.GraphNetwork`: either block, any depth, either readout), an
+MLP, or a network from elsewhere made of modules the composite knows is explained alike.
 
 Reference-aware relevance (``reference=`` a state x̄): the ε-rule applied to *differences* from
 the reference's own pass, ``z_ij = (x_i − x̄_i) w_ij`` over ``z_j − z̄_j`` (the bias cancels), the
-mean aggregations likewise, seeded at ``μ(x) − μ(x̄)``; the ReLUs still pass relevance unchanged.
+mean aggregations likewise, seeded at ``μ(x) − μ(x̄)``; the activations still pass relevance.
 This is DeepLIFT's rescale rule (Shrikumar et al. 2017; Ancona et al. 2018 on its equivalence to
 ε-LRP with a baseline), so an input's relevance is its share of the output's change from x̄, not
 from the zero input, and ``Σ_inputs R_i = μ_i(x) − μ_i(x̄)`` up to the ε share (tested against
 captum's DeepLift).
 
+``Explanation.absorbed`` is what the inputs did not receive, ``output − Σ_inputs R`` (the biases'
+and ε's shares, and a constant input's such as a GN's identity one-hot). With ``bias="spread"``
+the bias shares go to each layer's real inputs: structural zeros — the graph's edge padding, a
+mean over no edges — are found by a pass on indicators of the inputs
+(:func:`~lrprl.lrp.composites.structural_zero_masks`).
+
 Input relevance is then summed per entity: an edge's features (and its padding, which gets
-none: ``x = 0``, and ``bias="spread"`` skips it) belong to that link's entity, the globals to the goal; for the MLP each
-observation dim belongs to its entity.
+none) belong to that link's entity, the globals to the goal; for a flat policy each observation
+dim belongs to its entity.
 """
 
 from __future__ import annotations
@@ -38,14 +36,15 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 
 from lrprl.envs.entities import GOAL, EntityGraph
 from lrprl.envs.transforms import EDGES, GLOBALS, NODES
-from lrprl.lrp.hooks import Recorder
-from lrprl.lrp.rules import Epsilon, aggregation
-from lrprl.nets.builders import GNPolicy, MLPPolicy
-from lrprl.nets.gn import GNBlock
+from lrprl.lrp.composites import DEFAULT, Context, rules_of, structural_zero_masks
+from lrprl.lrp.hooks import Hooked, Recorder, check_routing
+from lrprl.lrp.rules import Epsilon
+from lrprl.nets.builders import GNPolicy
 
 SEED_AT = ("mean", "action")
 
@@ -79,12 +78,25 @@ class Explanation:
         return self
 
 
+def explained_module(actor) -> tuple[nn.Module, list]:
+    """``(module, input keys)``: the network inside a TorchRL actor that maps the observation
+    tensors to the mean (its TensorDictModule writing ``loc``), or a bare policy module (a
+    :class:`~lrprl.nets.builders.GNPolicy` reads the graph keys, any other the ``observation``)."""
+    for m in actor.modules():  # (the actor itself first)
+        if (
+            isinstance(m, TensorDictModule)
+            and not isinstance(m, TensorDictSequential)
+            and "loc" in m.out_keys
+        ):
+            return m.module, list(m.in_keys)
+    if isinstance(actor, TensorDictModuleBase):
+        raise TypeError(f"no module writing 'loc' inside {type(actor).__name__}")
+    return actor, [EDGES, NODES, GLOBALS] if isinstance(actor, GNPolicy) else ["observation"]
+
+
 def policy_module(actor) -> nn.Module:
-    """The GNPolicy/MLPPolicy inside a TorchRL ProbabilisticActor (or the module itself)."""
-    for m in actor.modules():
-        if isinstance(m, GNPolicy | MLPPolicy):
-            return m
-    raise TypeError(f"no GN or MLP policy inside {type(actor).__name__}")
+    """The network :func:`explained_module` finds."""
+    return explained_module(actor)[0]
 
 
 def seed_relevance(loc: torch.Tensor) -> torch.Tensor:
@@ -93,8 +105,13 @@ def seed_relevance(loc: torch.Tensor) -> torch.Tensor:
     return torch.diag_embed(loc).movedim(-2, 0) if h else loc.unsqueeze(0)
 
 
+def _first(output) -> torch.Tensor:
+    return output[0] if isinstance(output, tuple | list) else output
+
+
 class LRP:
-    """Explain a TorchRL actor (or bare GN/MLP policy) with one rule for every Linear layer.
+    """Explain a TorchRL actor (or bare policy module) with one rule for every Linear layer and
+    the composite's rules for the other modules (module docstring).
 
     Usage::
 
@@ -112,6 +129,7 @@ class LRP:
         chunk_size: int = 64,
         seed_at: str = "mean",
         reference: TensorDictBase | None = None,
+        composite: dict = DEFAULT,
     ):
         if seed_at not in SEED_AT:
             raise ValueError(f"unknown seed_at {seed_at!r}; valid: {', '.join(SEED_AT)}")
@@ -121,11 +139,12 @@ class LRP:
                 f"a reference-aware relevance uses the ε-rule on differences (DeepLIFT's rescale rule), not {type(self.rule).__name__}"
             )
         self.reference = reference  # one state (batch []) with the actor's input keys, or None
-        self.policy = policy_module(actor)
+        self.policy, self.keys = explained_module(actor)
+        self.rules = rules_of(self.policy, composite)  # refuses a module it has no rule for
         self.bias = getattr(self.rule, "bias", "absorb")
-        self.masks = _real_inputs(self.policy, graph) if isinstance(self.policy, GNPolicy) else {}
-        self.epsilon = getattr(self.rule, "epsilon", 1e-9)
-        self.track = track_absorbed  # False: skip the bias bookkeeping (Explanation.absorbed is None)
+        self.track = track_absorbed  # False: Explanation.absorbed is None
+        self.checked = False  # the routing between the modules, checked at the first pass
+        self.masks = None  # the Linear layers' real inputs (bias="spread"), from the first pass
         # states per pass: action-wide relevance tensors are h × larger than activations, and
         # chunks that stay in cache are faster than one huge batch (bench/lrp_throughput.py)
         self.chunk_size = chunk_size
@@ -149,109 +168,79 @@ class LRP:
             absorbed=None if parts[0].absorbed is None else torch.cat([p.absorbed for p in parts], 0),
         )._reshape(td.batch_size)
 
+    @property
+    def names(self) -> list[str]:
+        """The input names of :attr:`Explanation.inputs` (``edges``, …, or ``observation``)."""
+        return [k if isinstance(k, str) else k[-1] for k in self.keys]
+
     def _explain(self, td: TensorDictBase) -> Explanation:
         policy = self.policy
-        if isinstance(policy, GNPolicy):
-            keys = {"edges": EDGES, "nodes": NODES, "globals": GLOBALS}
-        else:
-            keys = {"observation": "observation"}
         dtype = next(policy.parameters()).dtype
-        inputs = [td.get(k).to(dtype) for k in keys.values()]
-        with Recorder(policy) as rec:
-            loc, _ = policy(*inputs)
-        explained = loc if self.seed_at == "mean" else torch.tanh(loc)
-        if self.reference is not None:  # from here on every recorded tensor is a difference from x̄
-            with Recorder(policy) as at_reference:
-                loc_ref, _ = policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in keys.values()])
-            explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
-            rec = _Difference(rec, at_reference)
-        relevance = seed_relevance(explained)
-        absorbed = (
-            torch.zeros(relevance.shape[:-1], dtype=loc.dtype, device=loc.device) if self.track else None
-        )
-        if isinstance(policy, GNPolicy):
-            r_inputs, absorbed = self._gn(policy, rec, relevance, absorbed)
-        else:
-            r_inputs, absorbed = self._mlp(policy, rec, relevance, absorbed)
-        r_inputs = dict(zip(keys, r_inputs))
+        ctx = Context(self.rule, masks=self._masks(dtype))
+        if self.reference is not None:  # every rule's x, z become differences from x̄'s pass
+            with Recorder(policy, self.rules) as ctx.reference:
+                loc_ref = _first(policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in self.keys]))
+        inputs = [td.get(k).to(dtype).requires_grad_(True) for k in self.keys]
+        with torch.enable_grad():
+            with Hooked(policy, self._attach(ctx)):
+                loc = _first(policy(*inputs))
+            if not self.checked:
+                check_routing(loc, policy)
+                self.checked = True
+            explained = loc.detach() if self.seed_at == "mean" else torch.tanh(loc.detach())
+            if self.reference is not None:
+                explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
+            grads = torch.autograd.grad(
+                loc, inputs, seed_relevance(explained), is_grads_batched=True, allow_unused=True
+            )
+        h = explained.shape[-1]
+        r_inputs = {
+            name: torch.zeros(h, *x.shape, dtype=dtype) if g is None else g
+            for name, x, g in zip(self.names, inputs, grads)
+        }
+        absorbed = None
+        if self.track:
+            total = sum(r.flatten(2).sum(-1) for r in r_inputs.values())  # [h, B]
+            absorbed = explained - total.movedim(0, -1)
         return Explanation(
             inputs=r_inputs,
             entities=self.per_entity(r_inputs).movedim(0, -2),
             entity_names=self.graph.entities,
             output=explained,
-            absorbed=None if absorbed is None else absorbed.movedim(0, -1),
+            absorbed=absorbed,
         )
 
-    # -- propagation through the architectures -------------------------------------------------
+    def _attach(self, ctx: Context):
+        def attach(name, module):
+            rule = self.rules.get(name)
+            if rule is None:
+                return None
+            return lambda call, x, y, r: rule(ctx, name, call, module, x, y, r)
 
-    def _linear(self, rec: Recorder, name: str, relevance, absorbed):
-        """The rule of the Linear layer ``name`` on its recorded input and output."""
-        layer = self.policy.get_submodule(name)
-        x, z = rec.inputs[name], rec.outputs[name]
-        r, a = self.rule.linear(
-            x,
-            layer.weight,
-            None if self.reference is not None else layer.bias,  # z − z̄: the bias cancels
-            relevance,
-            z=z,
-            track=self.track,
-            inplace=True,
-            mask=self.masks.get(name),
-        )
-        return r, _accumulate(absorbed, a)
+        return attach
 
-    def _aggregate(self, rec: Recorder, name: str, relevance, absorbed):
-        """The proportional rule of the mean aggregation ``name``."""
-        agg = self.policy.get_submodule(name)
-        r, a = aggregation(
-            agg,
-            rec.inputs[name],
-            relevance,
-            self.epsilon,
-            y=rec.outputs[name],
-            track=self.track,
-            inplace=True,
-            bias=self.bias,
-        )
-        return r, _accumulate(absorbed, a)
+    def _masks(self, dtype) -> dict:
+        """The structural-zero masks for ``bias="spread"`` (computed once), else none."""
+        if self.bias != "spread":
+            return {}
+        if self.masks is None:
+            linears = [n for n, m in self.policy.named_modules() if isinstance(m, nn.Linear)]
+            self.masks = structural_zero_masks(self.policy, linears, self._live_inputs(dtype))
+        return self.masks
 
-    def _gn(self, policy: GNPolicy, rec: Recorder, r_loc, absorbed):
-        b1, b2 = policy.gn.block1, policy.gn.block2
-        r, absorbed = self._linear(rec, "gn.heads.loc", r_loc, absorbed)
-        # block 2 has no φu: the heads read [u', ρv→u(V''), ρe→u(E'')]
-        r_u1, r_vbar, r_ebar = r.split([b2.global_in, b2.phi_v.out_features, b2.phi_e.out_features], -1)
-        r_e1, r_v1, absorbed = self._block("gn.block2", b2, rec, r_vbar, r_ebar, None, absorbed)
-        # block 1, with φu: u' = relu(φu([u, ρv→u(V'), ρe→u(E')]))
-        r_cat, absorbed = self._linear(rec, "gn.block1.phi_u", r_u1, absorbed)
-        r_u0, r_vbar, r_ebar = r_cat.split([b1.global_in, b1.phi_v.out_features, b1.phi_e.out_features], -1)
-        # what block 2 handed back to block 1's outputs (E', V') joins block 1's own global paths
-        r_e0, r_v0, absorbed = self._block("gn.block1", b1, rec, r_vbar, r_ebar, (r_e1, r_v1), absorbed)
-        return [r_e0, r_v0, r_u0], absorbed
-
-    def _block(self, name, block: GNBlock, rec, r_vbar, r_ebar, r_out, absorbed):
-        """From the relevance of ``ρv→u(V')``, ``ρe→u(E')`` (and of ``E'``, ``V'`` from the block
-        above, ``r_out``) back to this block's input edges and nodes."""
-        p = name + "."
-        r_v, absorbed = self._aggregate(rec, p + "rho_v_u", r_vbar.unsqueeze(-2), absorbed)
-        r_e, absorbed = self._aggregate(rec, p + "rho_e_u", r_ebar.unsqueeze(-2), absorbed)
-        if r_out is not None:
-            r_e, r_v = r_e.add_(r_out[0]), r_v.add_(r_out[1])
-        # V' = relu(φv([V, ρin(E'), ρout(E')]))
-        hidden = block.phi_e.out_features
-        r_cat, absorbed = self._linear(rec, p + "phi_v", r_v, absorbed)
-        r_nodes, r_in, r_outgoing = r_cat.split([block.phi_v.in_features - 2 * hidden, hidden, hidden], -1)
-        r_in, absorbed = self._aggregate(rec, p + "rho_in", r_in, absorbed)
-        r_outgoing, absorbed = self._aggregate(rec, p + "rho_out", r_outgoing, absorbed)
-        # E' = relu(φe(E))
-        r_edges, absorbed = self._linear(rec, p + "phi_e", r_e.add_(r_in).add_(r_outgoing), absorbed)
-        return r_edges, r_nodes, absorbed
-
-    def _mlp(self, policy: MLPPolicy, rec: Recorder, r_loc, absorbed):
-        names = [n for n, m in policy.named_modules() if isinstance(m, nn.Linear)]
-        r = torch.cat([r_loc, torch.zeros_like(r_loc)], -1)  # the log-std half is not explained
-        for name in reversed(names):
-            r, absorbed = self._linear(rec, name, r, absorbed)
-        return [r], absorbed
+    def _live_inputs(self, dtype) -> list[torch.Tensor]:
+        """One state's indicator inputs: 1 for every real feature, 0 at the graph's edge padding."""
+        g, live = self.graph, []
+        for key in self.keys:
+            if key == EDGES:
+                live.append(torch.as_tensor(g.edge_index >= 0, dtype=dtype).unsqueeze(0))
+            elif key == NODES:
+                live.append(torch.ones(1, g.n_nodes, 0, dtype=dtype))
+            elif key == GLOBALS:
+                live.append(torch.ones(1, len(g.global_index), dtype=dtype))
+            else:
+                live.append(torch.ones(1, g.obs_dim, dtype=dtype))
+        return live
 
     # -- inputs to entities ----------------------------------------------------------------------
 
@@ -269,34 +258,3 @@ class LRP:
             else:
                 columns.append(per_edge[..., g.edge_entities.index(e)])
         return torch.stack(columns, -1)
-
-
-class _Difference:
-    """What a :class:`Recorder` holds, as differences from the reference's pass (``x − x̄``)."""
-
-    def __init__(self, rec: Recorder, ref: Recorder):
-        self.inputs = {k: v - ref.inputs[k] for k, v in rec.inputs.items()}
-        self.outputs = {k: v - ref.outputs[k] for k, v in rec.outputs.items()}
-
-
-def _real_inputs(policy: GNPolicy, graph: EntityGraph) -> dict[str, torch.Tensor]:
-    """The structural zeros of a GN policy's layer inputs, as masks of the real inputs (where a
-    spread bias share may go): the edge padding at block 1's φe (``edge_index = -1``), and at each
-    φv the ``ρ_in``/``ρ_out`` columns of nodes without incoming/outgoing edges (means of nothing)."""
-    masks = {"gn.block1.phi_e": torch.as_tensor(graph.edge_index >= 0)}
-    for name in ("gn.block1", "gn.block2"):
-        block: GNBlock = policy.get_submodule(name)
-        hidden = block.phi_e.out_features
-        node_in = block.phi_v.in_features - 2 * hidden
-        has_in, has_out = (block.rho_in.count > 0).unsqueeze(-1), (block.rho_out.count > 0).unsqueeze(-1)
-        nodes = has_in.new_ones(len(has_in), node_in)
-        masks[name + ".phi_v"] = torch.cat([nodes, has_in.expand(-1, hidden), has_out.expand(-1, hidden)], -1)
-    return masks
-
-
-def _accumulate(absorbed, a):
-    """Add a layer's absorbed relevance, summed over its entity axis if it has one."""
-    if absorbed is None or a is None:
-        return absorbed
-    extra = tuple(range(absorbed.dim(), a.dim()))  # (an empty batch has no size to infer)
-    return absorbed + (a.sum(extra) if extra else a)

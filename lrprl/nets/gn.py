@@ -73,7 +73,9 @@ class MeanAggregation(nn.Module):
 
 
 class GNBlock(nn.Module):
-    """One GN block (module docstring). ``global_out=None`` leaves φu out (the policy's heads)."""
+    """One GN block (module docstring). ``global_out=None`` leaves φu out (the last block: the
+    readout reads ``[u, ρv→u(V'), ρe→u(E')]`` instead). ``full=True``: φe and φv also read the
+    end nodes and the globals (Battaglia et al.'s block)."""
 
     def __init__(
         self,
@@ -87,14 +89,19 @@ class GNBlock(nn.Module):
         node_out: int,
         global_out: int | None,
         activate_globals: bool = True,
+        full: bool = False,
     ):
         super().__init__()
         n_edges = len(senders)
-        self.phi_e = nn.Linear(edge_in, edge_out)
+        self.full = full
+        self.register_buffer("senders", torch.as_tensor(senders, dtype=torch.long), persistent=False)
+        self.register_buffer("receivers", torch.as_tensor(receivers, dtype=torch.long), persistent=False)
+        context = 2 * node_in + global_in if full else 0
+        self.phi_e = nn.Linear(edge_in + context, edge_out)
         self.relu_e = nn.ReLU()
         self.rho_in = MeanAggregation(n_edges, n_nodes, receivers)
         self.rho_out = MeanAggregation(n_edges, n_nodes, senders)
-        self.phi_v = nn.Linear(node_in + 2 * edge_out, node_out)
+        self.phi_v = nn.Linear(node_in + 2 * edge_out + (global_in if full else 0), node_out)
         self.relu_v = nn.ReLU()
         self.rho_v_u = MeanAggregation(n_nodes)
         self.rho_e_u = MeanAggregation(n_edges)
@@ -103,26 +110,61 @@ class GNBlock(nn.Module):
         self.relu_u = nn.ReLU() if activate_globals and global_out is not None else nn.Identity()
 
     def aggregate_globals(self, edges, nodes, globals_):
-        """``[u, ρ_v→u(V'), ρ_e→u(E')]``, the input of φu; ``[*B, Fu + Hv + He]``."""
+        """``[u, ρv→u(V'), ρe→u(E')]``, the input of φu; ``[*B, Fu + Hv + He]``."""
         v_bar = self.rho_v_u(nodes).squeeze(-2)
         e_bar = self.rho_e_u(edges).squeeze(-2)
         return torch.cat([globals_, v_bar, e_bar], -1)
 
     def forward(self, edges, nodes, globals_):
+        if self.full:  # φe([e_k, v_s_k, v_r_k, u])
+            edges = torch.cat(
+                [edges, *end_nodes(nodes, self.senders, self.receivers), broadcast(globals_, edges)], -1
+            )
         edges = self.relu_e(self.phi_e(edges))
-        nodes = self.relu_v(self.phi_v(torch.cat([nodes, self.rho_in(edges), self.rho_out(edges)], -1)))
+        node_in = [nodes, self.rho_in(edges), self.rho_out(edges)]
+        if self.full:  # φv([v_i, ρin, ρout, u])
+            node_in.append(broadcast(globals_, nodes))
+        nodes = self.relu_v(self.phi_v(torch.cat(node_in, -1)))
         if self.phi_u is None:
             return edges, nodes, self.aggregate_globals(edges, nodes, globals_)
         globals_ = self.relu_u(self.phi_u(self.aggregate_globals(edges, nodes, globals_)))
         return edges, nodes, globals_
 
 
-class GraphNetwork(nn.Module):
-    """Two GN blocks (hidden sizes 256 then 128) whose output is the last block's global features.
+def end_nodes(nodes: torch.Tensor, senders: torch.Tensor, receivers: torch.Tensor):
+    """``(v_s_k, v_r_k)`` for every edge k, ``[*B, E, Fv]`` each (a gather: relevance scatters back)."""
+    return nodes.index_select(-2, senders), nodes.index_select(-2, receivers)
 
-    ``heads`` names the output φu maps of the second block: one per head, all reading the same
-    ``[u', ρ(V''), ρ(E'')]`` (the policy's mean and log-std heads; the critic's 64-d global).
-    Heads have no activation.
+
+def broadcast(globals_: torch.Tensor, items: torch.Tensor) -> torch.Tensor:
+    """``u`` ``[*B, Fu]`` copied to every item of ``items`` ``[*B, K, ·]``: ``[*B, K, Fu]``."""
+    return globals_.unsqueeze(-2).expand(*items.shape[:-1], globals_.shape[-1])
+
+
+BLOCKS = ("simplified", "full")
+READOUTS = ("global", "joint")
+
+
+class GraphNetwork(nn.Module):
+    """GN blocks of the given widths (the paper: two, 256 then 128); every block but the last has
+    φu, the last hands ``[u', ρv→u(V''), ρe→u(E'')]`` to the readout heads (no activation).
+
+    ``block``: ``"simplified"`` (the paper's: φe(e_k), φv([v_i, ρin, ρout])) or ``"full"``
+    (Battaglia et al.: φe([e_k, v_s, v_r, u]), φv([v_i, ρin, ρout, u])).
+
+    ``readout``: ``"global"`` (the paper's) — each head reads the pooled globals, so its outputs
+    are invariant under every automorphism of the body graph (``lrprl.nets.symmetry``); or
+    ``"joint"`` — one head shared by all joints reads, for output i, the features of the edge
+    ``output_edges[i]`` drives, its two end nodes and the pooled globals
+    ``[e''_k, v''_s, v''_r, ū]`` (NerveNet, Shared Modular Policies), so a permutation of joints
+    that maps the graph onto itself permutes the outputs alike (equivariance). ``output_slots[i]``
+    picks output i's element of the head when several outputs share an edge.
+
+    ``identity=True`` appends a one-hot of the edge's index to every edge's input features (each
+    entity knows which it is: no symmetry left); its relevance is a constant's, absorbed like a
+    bias's. ``heads`` names the output maps and their sizes (policy: ``loc``, ``log_std``; critic:
+    a global ``embedding``; a joint readout's heads are per output, so their size is the number
+    of outputs).
     """
 
     def __init__(
@@ -135,13 +177,65 @@ class GraphNetwork(nn.Module):
         global_dim: int,
         heads: dict[str, int],
         hidden: Sequence[int] = (256, 128),
+        block: str = "simplified",
+        readout: str = "global",
+        identity: bool = False,
+        output_edges: Sequence[int] | None = None,
+        output_slots: Sequence[int] | None = None,
     ):
         super().__init__()
-        h1, h2 = hidden
-        self.block1 = GNBlock(senders, receivers, n_nodes, edge_dim, node_dim, global_dim, h1, h1, h1)
-        self.block2 = GNBlock(senders, receivers, n_nodes, h1, h1, h1, h2, h2, None)
-        self.heads = nn.ModuleDict({name: nn.Linear(h1 + 2 * h2, size) for name, size in heads.items()})
+        if block not in BLOCKS or readout not in READOUTS:
+            raise ValueError(
+                f"unknown GN block {block!r} or readout {readout!r}; valid: {BLOCKS}, {READOUTS}"
+            )
+        if not hidden:
+            raise ValueError("a GraphNetwork needs at least one block width")
+        n_edges, full = len(senders), block == "full"
+        self.readout, self.n_blocks = readout, len(hidden)
+        self.register_buffer("identity", torch.eye(n_edges) if identity else torch.empty(0), persistent=False)
+        edge_in, node_in, global_in = edge_dim + (n_edges if identity else 0), node_dim, global_dim
+        for i, width in enumerate(hidden):
+            last = i == len(hidden) - 1
+            gn_block = GNBlock(
+                senders, receivers, n_nodes, edge_in, node_in, global_in,
+                width, width, None if last else width, full=full,
+            )  # fmt: skip
+            self.add_module(f"block{i + 1}", gn_block)
+            edge_in = node_in = width
+            global_in = global_in + 2 * width if last else width
+        if readout == "joint":
+            if output_edges is None:
+                raise ValueError("a joint readout needs output_edges (the edge each output is read from)")
+            slots = [0] * len(output_edges) if output_slots is None else list(output_slots)
+            per_edge = max(slots) + 1
+            self.register_buffer(
+                "output_edges", torch.as_tensor(output_edges, dtype=torch.long), persistent=False
+            )
+            # output i: element slots[i] of the head at its edge's row, in a [*B, O·per_edge] flattening
+            flat = [k * per_edge + s for k, s in enumerate(slots)]
+            self.register_buffer("output_index", torch.as_tensor(flat, dtype=torch.long), persistent=False)
+            self.heads = nn.ModuleDict({name: nn.Linear(3 * edge_in + global_in, per_edge) for name in heads})
+        else:
+            self.heads = nn.ModuleDict({name: nn.Linear(global_in, size) for name, size in heads.items()})
+
+    @property
+    def blocks(self) -> list[GNBlock]:
+        return [getattr(self, f"block{i + 1}") for i in range(self.n_blocks)]
 
     def forward(self, edges, nodes, globals_) -> tuple[torch.Tensor, ...]:
-        _, _, phi_u_input = self.block2(*self.block1(edges, nodes, globals_))
-        return tuple(head(phi_u_input) for head in self.heads.values())
+        if self.identity.numel():
+            edges = torch.cat([edges, self.identity.to(edges.dtype).expand(*edges.shape[:-1], -1)], -1)
+        for gn_block in self.blocks:
+            edges, nodes, globals_ = gn_block(edges, nodes, globals_)
+        if self.readout == "global":
+            return tuple(head(globals_) for head in self.heads.values())
+        last = self.blocks[-1]
+        per_output = self._joint_inputs(edges, nodes, globals_, last)
+        return tuple(head(per_output).flatten(-2)[..., self.output_index] for head in self.heads.values())
+
+    def _joint_inputs(self, edges, nodes, pooled, last: GNBlock) -> torch.Tensor:
+        """``[e''_k, v''_s_k, v''_r_k, ū]`` for each output's edge k: ``[*B, O, 3H + Fū]``."""
+        k = self.output_edges
+        sender, receiver = end_nodes(nodes, last.senders[k], last.receivers[k])
+        own = edges.index_select(-2, k)
+        return torch.cat([own, sender, receiver, broadcast(pooled, own)], -1)

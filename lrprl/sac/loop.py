@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from lrprl import run
 from lrprl.config import check_runs, check_train, member_configs, resolve_device
+from lrprl.nets.builders import critic_kind
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
@@ -139,6 +140,7 @@ class Stack:
             [m.policy_net for m in members],
             [m.qvalues for m in members],
             keys,
+            q_keys=obs_keys_of(critic_kind(config["net"])),
             alpha_init=sac["alpha_init"],
             target_entropy=-n_actions if sac.get("target_entropy") is None else sac["target_entropy"],  # −|A|
             precision=sac["precision"],
@@ -204,6 +206,7 @@ class Trainer:
         for m in members:
             m.saved = None  # restored into the stack and the envs: not kept beside them
         self.clock = (time.perf_counter(), self.frames)
+        self.spent = (time.perf_counter(), time.process_time())
 
     @property
     def frames(self) -> int:
@@ -323,6 +326,16 @@ class Trainer:
         for m, states in zip(self.members, visited):
             m.record_evaluation(states)
 
+    def charge(self) -> None:
+        """Add the wall and CPU seconds since the last charge to the members' counters, shared
+        equally (a pack's members train in one process; its CPU time is the process's)."""
+        wall, cpu = time.perf_counter(), time.process_time()
+        share = len(self.members) or 1
+        for m in self.members:
+            m.progress.wall_s += (wall - self.spent[0]) / share
+            m.progress.cpu_s += (cpu - self.spent[1]) / share
+        self.spent = (wall, cpu)
+
     def checkpoint(self) -> None:
         for k, m in enumerate(self.members):
             export_policy(self.stack.loss, k, m.policy_net)
@@ -340,6 +353,7 @@ class Trainer:
         self.clock = (now, frames)
         for m in self.members:
             m.logger.log_metrics({"perf/frames_per_s": rate}, frames)
+        self.charge()
         if _crossed(before, frames, budget["checkpoint_every"]) or end:
             self.checkpoint()
         if end:

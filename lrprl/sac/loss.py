@@ -67,9 +67,22 @@ class StackedSACLoss(LossModule):
     default_value_estimator = ValueEstimators.TD0
     out_keys = list(METRICS)
 
-    def __init__(self, policies, qvalues, obs_keys, *, alpha_init=1.0, target_entropy=None, precision="fp32"):
+    def __init__(
+        self,
+        policies,
+        qvalues,
+        obs_keys,
+        *,
+        q_keys=None,
+        alpha_init=1.0,
+        target_entropy=None,
+        precision="fp32",
+    ):
         super().__init__()
-        self.obs_keys = [(k,) if isinstance(k, str) else tuple(k) for k in obs_keys]
+        self.obs_keys = _nested(obs_keys)  # the policy's inputs
+        self.q_keys = (
+            self.obs_keys if q_keys is None else _nested(q_keys)
+        )  # the critic's (a GN actor's MLP critic)
         self.actor = MemberAxisNet(policies[0])
         self.qvalue = MemberAxisNet(qvalues[0][0])
         self.actor_network_params = stack_parameters(policies)
@@ -91,7 +104,7 @@ class StackedSACLoss(LossModule):
     def batch_keys(self) -> list:
         """What the loss reads of a transition (:func:`batch_keys`; a replay buffer keeps these)."""
         t = self.tensor_keys
-        return batch_keys(self.obs_keys, t.action, t.reward, t.terminated)
+        return batch_keys(list(dict.fromkeys(self.obs_keys + self.q_keys)), t.action, t.reward, t.terminated)
 
     @property
     def in_keys(self) -> list:
@@ -153,29 +166,36 @@ class StackedSACLoss(LossModule):
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         t = tensordict
         keys = self.tensor_keys
-        obs = [t.get(k) for k in self.obs_keys]
+        obs, q_obs = [t.get(k) for k in self.obs_keys], [t.get(k) for k in self.q_keys]
         obs_next = [t.get(("next", *k)) for k in self.obs_keys]
+        q_obs_next = [t.get(("next", *k)) for k in self.q_keys]
         alpha = self.log_alpha.detach().exp()[:, None]
         with torch.no_grad():
             a_next, logp_next = self.sample(
                 *self.policy(self.actor_network_params, obs_next), t.get(("next", keys.noise))
             )
-            q_next = self.twin_q(self.target_qvalue_network_params, obs_next, a_next)
+            q_next = self.twin_q(self.target_qvalue_network_params, q_obs_next, a_next)
             next_value = (q_next - (alpha * logp_next)[:, None]).min(1).values
             reward = t.get(("next", keys.reward)).squeeze(-1)
             terminated = t.get(("next", keys.terminated)).squeeze(-1)
             y = td0_return_estimate(self.gamma, next_value, reward, terminated)
-        features = self.q_features(self.qvalue_network_params, obs)
-        q = self.twin_q(self.qvalue_network_params, obs, t.get(keys.action), features)
+        features = self.q_features(self.qvalue_network_params, q_obs)
+        q = self.twin_q(self.qvalue_network_params, q_obs, t.get(keys.action), features)
         loss_q = (q - y[:, None]).pow(2).sum(1).mean(-1)
         action, logp = self.sample(*self.policy(self.actor_network_params, obs), t.get(keys.noise))
         # Q detached: the same f(s) as the critic's (no gradient reaches θ_Q either way)
-        q_pi = self.twin_q(self.qvalue_network_params.detach(), obs, action, features.detach()).min(1).values
+        q_pi = (
+            self.twin_q(self.qvalue_network_params.detach(), q_obs, action, features.detach()).min(1).values
+        )
         loss_actor = (alpha * logp - q_pi).mean(-1)
         loss_alpha = (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
         out = {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha}
         out |= {"alpha": alpha.squeeze(-1), "entropy": -logp.detach().mean(-1)}
         return TensorDict(out, batch_size=[self.size])
+
+
+def _nested(keys) -> list[tuple]:
+    return [(k,) if isinstance(k, str) else tuple(k) for k in keys]
 
 
 def _twice(x: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,7 @@ from lrprl.envs import env_kwargs, make_env
 from lrprl.mcap_log import McapWriter
 from lrprl.mcap_logger import MCAPLogger
 from lrprl.nets import build_actor_critic
-from lrprl.nets.builders import build_qvalue
+from lrprl.nets.builders import build_qvalue, net_options
 from lrprl.sac.record import Progress, new_result, open_log, write_result
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -212,15 +212,9 @@ def _build(config: dict, device):
     kwargs = env_kwargs(config)
     env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
     net = config["net"]
-    shape = (
-        net["kind"],
-        env.entity_graph,
-        env.action_spec,
-        tuple(net["gn_hidden"]),
-        tuple(net["mlp_hidden"]),
-    )
-    actor, q1 = build_actor_critic(*shape)
-    q2 = build_qvalue(*shape)
+    shape = (net["kind"], env.entity_graph, env.action_spec)
+    actor, q1 = build_actor_critic(*shape, **net_options(net))
+    q2 = build_qvalue(*shape, **net_options(net))
     sac = config["sac"]
     storage = LazyTensorStorage(sac["buffer_size"], device=device)
     return env, eval_env, actor, q1, q2, TensorDictReplayBuffer(storage=storage, batch_size=sac["batch_size"])

@@ -25,6 +25,10 @@ class Progress:
     episodes: int = 0
     updates: int = 0
     evals: list[dict] = field(default_factory=list)
+    # the training's cost so far, summed over a resumed run's parts; a pack's shared equally
+    # among its members (lrprl.sac.loop.Trainer.charge)
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
 
     def summary(self, final_k: int) -> dict:
         """``result.json``'s numbers: final performance = mean eval return of the last ``final_k``
@@ -36,6 +40,8 @@ class Progress:
             "updates": self.updates,
             "final_performance": sum(e["return"] for e in last) / len(last) if last else None,
             "eval_curve": self.evals,
+            "train_wall_s": round(self.wall_s, 1),
+            "train_cpu_s": round(self.cpu_s, 1),
         }
         if last and "success" in last[0]:
             out["final_success"] = sum(e["success"] for e in last) / len(last)
