@@ -7,16 +7,26 @@ MLP 256-256):
 * the literal loop of Algorithm 1: for every step and every action element one forward and one
   backward pass (LRP-0 through ReLU nets equals gradient × input, so this is the same quantity);
 * one forward + backward pass of the policy on the whole batch (the cost of a training step's
-  policy part), against which the batched explanation is expressed.
+  policy part), against which the batched explanation is expressed;
+* the hand-written engine of lrprl 0.2 (``tests/oracle_lrp.py``, the tests' oracle; it knows the
+  paper's GN and the MLP only), against which the module-following engine must not be slower.
+
+Then the GN variants (``--variants``: the full block, 3 × 64, global and per-joint readout), which
+only the module-following engine can explain, with their time against the paper's GN.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import torch
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
+from oracle_lrp import OracleLRP  # noqa: E402
 
 from lrprl.envs import make_env
 from lrprl.lrp import LRP, Epsilon
@@ -46,11 +56,38 @@ def main():
         f"torch {torch.__version__}, {torch.get_num_threads()} threads, Walker2d-v5, {args.steps} steps x 6 actions"
     )
     print(
-        f"{'net':<5}{'batched s':>11}{'literal s':>11}{'literal/batched':>17}{'fwd+bwd s':>11}{'batched/fwd+bwd':>17}"
+        f"{'net':<5}{'batched s':>11}{'literal s':>11}{'literal/batched':>17}{'fwd+bwd s':>11}"
+        f"{'batched/fwd+bwd':>17}{'hand-written s':>16}{'hand-written/batched':>22}"
     )
+    paper = None
     for net in ("gn", "mlp"):
-        b, lit, fb = bench_net(net, args)
-        print(f"{net:<5}{b:>11.3f}{lit:>11.2f}{lit / b:>17.1f}{fb:>11.3f}{b / fb:>17.2f}")
+        b, lit, fb, hand = bench_net(net, args)
+        paper = paper or b
+        print(
+            f"{net:<5}{b:>11.3f}{lit:>11.2f}{lit / b:>17.1f}{fb:>11.3f}{b / fb:>17.2f}{hand:>16.3f}{hand / b:>22.2f}"
+        )
+    print(
+        f"\nGN variants (the module-following engine only), against the paper's GN 256/128 ({paper:.3f} s):"
+    )
+    for name, options in VARIANTS.items():
+        b = bench_variant(options, args)
+        print(f"{name:<28}{b:>8.3f} s{b / paper:>8.2f}x")
+
+
+VARIANTS = {
+    "paper GN 64/32": dict(hidden=(64, 32)),
+    "full 3x64, global readout": dict(hidden=(64, 64, 64), block="full"),
+    "full 3x64, joint readout": dict(hidden=(64, 64, 64), block="full", readout="joint"),
+}
+
+
+def bench_variant(options, args):
+    env = make_env("walker2d", "graph", seed=0)
+    actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, **options)
+    states = env.rollout(args.steps, break_when_any_done=False)
+    lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
+    lrp(states)
+    return timed(lambda: lrp(states), args.repeats)
 
 
 def bench_net(net, args):
@@ -59,6 +96,7 @@ def bench_net(net, args):
     actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec)
     states = env.rollout(args.steps, break_when_any_done=False)
     lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
+    hand_written = OracleLRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
     policy = lrp.policy
     keys = (
         [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")]
@@ -82,10 +120,11 @@ def bench_net(net, args):
                 grads = torch.autograd.grad(loc[0, i], inputs, retain_graph=True, allow_unused=True)
                 [x * g for x, g in zip(inputs, grads) if g is not None]
 
-    batched(), forward_backward()  # warm-up
+    batched(), forward_backward(), hand_written(states)  # warm-up
     b = timed(batched, args.repeats)
     fb = timed(forward_backward, args.repeats)
-    return b, timed(literal, 1) * args.steps / args.literal_steps, fb
+    hand = timed(lambda: hand_written(states), args.repeats)
+    return b, timed(literal, 1) * args.steps / args.literal_steps, fb, hand
 
 
 if __name__ == "__main__":

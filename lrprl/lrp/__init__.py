@@ -2,7 +2,7 @@
 
 from lrprl.lrp.algorithm import algorithm1, average, entity_importance, heatmap, joint_importance
 from lrprl.lrp.engine import LRP, Explanation
-from lrprl.lrp.hooks import Hooked, Recorder
+from lrprl.lrp.hooks import Recorder, Replayed
 from lrprl.lrp.rules import AlphaBeta, Epsilon, ZPlus, make_rule
 
 __all__ = [
@@ -10,7 +10,7 @@ __all__ = [
     "AlphaBeta",
     "Epsilon",
     "Explanation",
-    "Hooked",
+    "Replayed",
     "Recorder",
     "ZPlus",
     "algorithm1",

@@ -62,12 +62,13 @@ def mean_aggregation(ctx: Context, name, call, module: MeanAggregation, x, y, re
     """The proportional rule of a mean over the entity axis (:func:`lrprl.lrp.rules.aggregation`)."""
     x, y = ctx.against_reference(name, call, x, y)
     bias = getattr(ctx.rule, "bias", "absorb")
-    r, _ = aggregation(module, x, relevance, getattr(ctx.rule, "epsilon", 1e-9), y=y, track=False, bias=bias)
+    epsilon = getattr(ctx.rule, "epsilon", 1e-9)
+    r, _ = aggregation(module, x, relevance, epsilon, y=y, track=False, inplace=True, bias=bias)
     return r
 
 
 def passes(ctx, name, call, module, x, y, relevance):
-    """``R_in = R_out``."""
+    """``R_in = R_out`` (the replay skips the module altogether: :class:`~lrprl.lrp.hooks.Replayed`)."""
     return relevance
 
 
@@ -111,6 +112,7 @@ def structural_zero_masks(network: nn.Module, linears: list[str], live_inputs: l
     def live_rows(module, x, output):
         return (x != 0).any(-1, keepdim=True).to(output.dtype).expand_as(output)
 
-    with torch.no_grad(), Recorder(network, linears, replace=live_rows) as rec:
+    modules = {name: network.get_submodule(name) for name in linears}
+    with torch.no_grad(), Recorder(modules, replace=live_rows) as rec:
         network(*live_inputs)
     return {(name, call): (x != 0) for name, xs in rec.inputs.items() for call, x in enumerate(xs)}

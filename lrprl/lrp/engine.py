@@ -41,12 +41,13 @@ from torch import nn
 
 from lrprl.envs.entities import GOAL, EntityGraph
 from lrprl.envs.transforms import EDGES, GLOBALS, NODES
-from lrprl.lrp.composites import DEFAULT, Context, rules_of, structural_zero_masks
-from lrprl.lrp.hooks import Hooked, Recorder, check_routing
+from lrprl.lrp.composites import DEFAULT, Context, passes, rules_of, structural_zero_masks
+from lrprl.lrp.hooks import Recorder, Replayed, check_routing
 from lrprl.lrp.rules import Epsilon
 from lrprl.nets.builders import GNPolicy
 
 SEED_AT = ("mean", "action")
+RECORDED_CHUNKS = 16  # chunks whose forward pass is recorded at once (bounds the recording's memory)
 
 
 @dataclass
@@ -126,7 +127,7 @@ class LRP:
         graph: EntityGraph,
         rule=None,
         track_absorbed: bool = True,
-        chunk_size: int = 64,
+        chunk_size: int = 128,
         seed_at: str = "mean",
         reference: TensorDictBase | None = None,
         composite: dict = DEFAULT,
@@ -141,6 +142,8 @@ class LRP:
         self.reference = reference  # one state (batch []) with the actor's input keys, or None
         self.policy, self.keys = explained_module(actor)
         self.rules = rules_of(self.policy, composite)  # refuses a module it has no rule for
+        self.modules = {name: self.policy.get_submodule(name) for name in self.rules}
+        self.recorded = {n: m for n, m in self.modules.items() if self.rules[n] is not passes}
         self.bias = getattr(self.rule, "bias", "absorb")
         self.track = track_absorbed  # False: Explanation.absorbed is None
         self.checked = False  # the routing between the modules, checked at the first pass
@@ -151,15 +154,17 @@ class LRP:
 
     @torch.no_grad()
     def __call__(self, td: TensorDictBase) -> Explanation:
-        """Explain every state of ``td`` (any batch shape); processed ``chunk_size`` states at a time.
+        """Explain every state of ``td`` (any batch shape): the policy's forward pass recorded
+        for up to :data:`RECORDED_CHUNKS` chunks at a time, relevance propagated ``chunk_size``
+        states at a time.
 
         Relevance is computed in the policy's dtype (``policy.double()`` for float64): the
         states are cast to it."""
         flat = td.reshape(-1)
-        n = flat.shape[0]
-        if n <= self.chunk_size:
-            return self._explain(flat)._reshape(td.batch_size)
-        parts = [self._explain(flat[i : i + self.chunk_size]) for i in range(0, n, self.chunk_size)]
+        n, block = flat.shape[0], self.chunk_size * RECORDED_CHUNKS
+        parts = [part for i in range(0, max(n, 1), block) for part in self._explain(flat[i : i + block])]
+        if len(parts) == 1:
+            return parts[0]._reshape(td.batch_size)
         return Explanation(
             inputs={k: torch.cat([p.inputs[k] for p in parts], 1) for k in parts[0].inputs},
             entities=torch.cat([p.entities for p in parts], 0),
@@ -173,30 +178,40 @@ class LRP:
         """The input names of :attr:`Explanation.inputs` (``edges``, …, or ``observation``)."""
         return [k if isinstance(k, str) else k[-1] for k in self.keys]
 
-    def _explain(self, td: TensorDictBase) -> Explanation:
+    def _explain(self, td: TensorDictBase) -> list[Explanation]:
+        """One recorded pass over ``td``'s states, then one replay and backward pass per chunk."""
         policy = self.policy
         dtype = next(policy.parameters()).dtype
         ctx = Context(self.rule, masks=self._masks(dtype))
         if self.reference is not None:  # every rule's x, z become differences from x̄'s pass
-            with Recorder(policy, self.rules) as ctx.reference:
+            with Recorder(self.recorded) as ctx.reference:
                 loc_ref = _first(policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in self.keys]))
-        inputs = [td.get(k).to(dtype).requires_grad_(True) for k in self.keys]
-        with torch.enable_grad():
-            with Hooked(policy, self._attach(ctx)):
-                loc = _first(policy(*inputs))
-            if not self.checked:
-                check_routing(loc, policy)
-                self.checked = True
-            explained = loc.detach() if self.seed_at == "mean" else torch.tanh(loc.detach())
-            if self.reference is not None:
-                explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
-            grads = torch.autograd.grad(
-                loc, inputs, seed_relevance(explained), is_grads_batched=True, allow_unused=True
-            )
-        h = explained.shape[-1]
+        inputs = [td.get(k).to(dtype) for k in self.keys]
+        with Recorder(self.recorded) as recorded:
+            loc = _first(policy(*inputs))
+        explained = loc if self.seed_at == "mean" else torch.tanh(loc)
+        if self.reference is not None:
+            explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
+        h, n = explained.shape[-1], explained.shape[0]
+        rules = {name: self._bound(ctx, name) if name in self.recorded else None for name in self.rules}
+        parts = []
+        with torch.enable_grad(), Replayed(self.modules, rules, recorded, h) as replay:
+            for i in range(0, max(n, 1), self.chunk_size):
+                chunk = replay.select(slice(i, i + self.chunk_size))
+                # the chunk's inputs along the action axis: views, no copy
+                copies = [x[chunk].expand(h, *x[chunk].shape).requires_grad_(True) for x in inputs]
+                replayed = _first(policy(*copies))
+                if not self.checked:
+                    check_routing(replayed, policy)
+                    self.checked = True
+                seed = seed_relevance(explained[chunk])
+                grads = torch.autograd.grad(replayed, copies, seed, allow_unused=True)
+                parts.append(self._explanation(copies, grads, explained[chunk]))
+        return parts
+
+    def _explanation(self, copies, grads, explained) -> Explanation:
         r_inputs = {
-            name: torch.zeros(h, *x.shape, dtype=dtype) if g is None else g
-            for name, x, g in zip(self.names, inputs, grads)
+            name: torch.zeros_like(x) if g is None else g for name, x, g in zip(self.names, copies, grads)
         }
         absorbed = None
         if self.track:
@@ -210,14 +225,10 @@ class LRP:
             absorbed=absorbed,
         )
 
-    def _attach(self, ctx: Context):
-        def attach(name, module):
-            rule = self.rules.get(name)
-            if rule is None:
-                return None
-            return lambda call, x, y, r: rule(ctx, name, call, module, x, y, r)
-
-        return attach
+    def _bound(self, ctx: Context, name: str):
+        """The composite's rule of module ``name``, bound to this pass."""
+        rule, module = self.rules[name], self.modules[name]
+        return lambda call, x, z, r: rule(ctx, name, call, module, x, z, r)
 
     def _masks(self, dtype) -> dict:
         """The structural-zero masks for ``bias="spread"`` (computed once), else none."""

@@ -1,19 +1,22 @@
-"""The hook core: attach a rule to every module of a network for one forward pass.
+"""The hook core: record what every module with a rule saw, then replay the network with the
+rules in the modules' place, so that relevance travels backwards as autograd's gradient does.
 
-Relevance travels backwards as autograd's gradient does: :class:`Hooked` registers, on each
-module the composite gives a rule (:mod:`lrprl.lrp.composites`), a forward hook that replaces the
-module's output by the same values from :class:`RuleFunction`, whose backward is the rule
-``R_out → R_in`` instead of the module's Jacobian. Between those modules relevance flows through
-the network's own operations — ``cat``, ``split``, indexing, ``expand``, reshapes — whose
-gradients route values without changing them, which is the right routing for relevance (a copy's
-relevance is the sum of its copies', a gathered item's the sum of its uses'). Operations that
-would *transform* a gradient (a ``sum``, a product, an activation without a rule) are refused by
-:func:`check_routing` before their numbers could be taken for relevance.
+1. :class:`Recorder` runs the network once on the states (hooks keep each ruled module's input
+   ``x`` and output ``z`` per call; hooks removed on exit).
+2. :class:`Replayed` runs the network's own forward again on the inputs copied along a leading
+   axis of the h explained actions — stride-0 views, no arithmetic — with each ruled module's
+   ``forward`` replaced by :class:`RuleFunction`: its output is the recorded ``z`` (broadcast to
+   the action axis), its backward the rule ``R_out [h, *B, out] → R_in`` on the recorded ``x``,
+   ``z`` (:mod:`lrprl.lrp.composites`). Between those modules relevance flows through the
+   network's own operations — ``cat``, ``split``, indexing, ``expand``, reshapes — whose
+   gradients route values without changing them, which is the right routing for relevance (a
+   copy's relevance is the sum of its copies', a gathered item's the sum of its uses'), and the
+   h actions are a batch dimension of one ordinary backward pass.
 
-The batch of explained action elements rides on autograd's batched gradients
-(``is_grads_batched``: one backward pass for all h actions, vmapped), so each rule runs once per
-layer however many actions are explained. The module's own forward runs with gradients off (its
-graph would be discarded), and hooks are removed on exit: the network is left exactly as it was.
+Operations that would *transform* a gradient (a ``sum``, a product, an activation without a rule)
+are refused by :func:`check_routing` before their numbers could be taken for relevance. A module
+called twice gets its own recorded ``x``, ``z`` and rule per call. The network is left exactly as
+it was.
 """
 
 from __future__ import annotations
@@ -25,76 +28,80 @@ from torch import nn
 
 
 class RuleFunction(torch.autograd.Function):
-    """``y`` (the module's output) in forward; ``backward(R_y) = rule(R_y)``, a closure over the
-    module's recorded input and output."""
+    """``z`` (the recorded output) in forward; ``backward(R_z) = rule(R_z)``."""
 
     @staticmethod
-    def forward(ctx, x, y, backward):
-        ctx.rule = backward
-        return y.clone()
+    def forward(ctx, x, z, backward):
+        ctx.rule, ctx.shape = backward, x.shape
+        return z
 
     @staticmethod
     def backward(ctx, relevance):
-        return ctx.rule(relevance), None, None
+        return ctx.rule(relevance).reshape(ctx.shape), None, None
 
 
-class Hooked:
-    """``with Hooked(network, attach): network(x)`` — for every module ``m`` for which
-    ``attach(name, m)`` returns a callable ``f``, the output becomes
-    ``RuleFunction(x, y, lambda R: f(call, x, y, R))`` with ``call`` the index of this call of
-    ``m`` in the pass (a module called twice gets a rule per call). ``attach`` returning None
-    leaves a module alone."""
+class Replayed:
+    """``with Replayed(modules, rules, recorded, h): network(*inputs_h)`` — each of ``modules``
+    (``{name: module}``) named in ``rules`` returns its recorded output broadcast to ``[h, …]``
+    and, backwards, applies ``rules[name](call, x, z, R)`` with the ``x``, ``z`` of that call (a
+    :class:`Recorder`); a module whose rule is ``None`` passes relevance unchanged: in the
+    replay it returns its input (an elementwise activation; the next rule reads recorded values)."""
 
-    def __init__(self, network: nn.Module, attach: Callable):
-        self.network, self.attach = network, attach
-        self._handles, self._grad = [], []
+    def __init__(self, modules: dict[str, nn.Module], rules: dict, recorded: Recorder, h: int):
+        self.modules, self.rules, self.recorded, self.h = modules, rules, recorded, h
         self.calls: dict[str, int] = {}
+        self.chunk = slice(None)
+        self._patched: list[nn.Module] = []
 
-    def __enter__(self) -> Hooked:
-        for name, module in self.network.named_modules():
-            rule = self.attach(name, module)
-            if rule is not None:
-                self._handles.append(module.register_forward_pre_hook(self._before))
-                self._handles.append(module.register_forward_hook(self._after(name, rule)))
+    def select(self, chunk: slice) -> slice:
+        """Replay the states ``chunk`` of the recording next (the calls counted afresh)."""
+        self.chunk, self.calls = chunk, {}
+        return chunk
+
+    def __enter__(self) -> Replayed:
+        for name, rule in self.rules.items():
+            module = self.modules[name]
+            module.forward = _identity if rule is None else self._forward(name)
+            self._patched.append(module)
         return self
 
-    def _before(self, module, args):
-        self._grad.append(torch.is_grad_enabled())
-        torch.set_grad_enabled(False)
+    def _forward(self, name: str):
+        rule = self.rules[name]
 
-    def _after(self, name: str, rule: Callable):
-        def hook(module, args, output):
-            torch.set_grad_enabled(self._grad.pop())
+        def forward(x, *rest):
             call = self.calls.get(name, 0)
             self.calls[name] = call + 1
-            x, y = args[0], output.detach()
-            if not x.requires_grad:
-                return output
-            return RuleFunction.apply(x, y, lambda r: rule(call, x.detach(), y, r))
+            x0 = self.recorded.inputs[name][call][self.chunk]
+            z0 = self.recorded.outputs[name][call][self.chunk]
+            z = z0.expand(self.h, *z0.shape)
+            return RuleFunction.apply(x, z, lambda r: rule(call, x0, z0, r))
 
-        return hook
+        return forward
 
     def __exit__(self, *exc):
-        for handle in self._handles:
-            handle.remove()
-        self._handles.clear()
+        for module in self._patched:
+            del module.forward
+        self._patched.clear()
+
+
+def _identity(x, *rest):
+    return x
 
 
 class Recorder:
-    """``with Recorder(network, names): network(x)`` keeps each named module's input and output
-    per call, ``(inputs[name][call], outputs[name][call])`` (the reference's pass; the
-    structural-zero masks' pass)."""
+    """``with Recorder(modules): network(x)`` keeps the input and output of each of ``modules``
+    (``{name: module}``) per call, ``(inputs[name][call], outputs[name][call])``; ``replace``
+    may substitute an output (the structural-zero masks' pass)."""
 
-    def __init__(self, network: nn.Module, names, replace: Callable | None = None):
-        self.network, self.names, self.replace = network, set(names), replace
+    def __init__(self, modules: dict[str, nn.Module], replace: Callable | None = None):
+        self.modules, self.replace = modules, replace
         self.inputs: dict[str, list[torch.Tensor]] = {}
         self.outputs: dict[str, list[torch.Tensor]] = {}
         self._handles = []
 
     def __enter__(self) -> Recorder:
-        for name, module in self.network.named_modules():
-            if name in self.names:
-                self._handles.append(module.register_forward_hook(self._hook(name)))
+        for name, module in self.modules.items():
+            self._handles.append(module.register_forward_hook(self._hook(name)))
         return self
 
     def _hook(self, name):
