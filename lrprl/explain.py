@@ -87,13 +87,27 @@ def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_a
     kernels: another summation order, amplified by the closed loop); in float64 they agree to
     ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor, config, frames = load_policy(run_dir)
+    r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
+    return r, {"run_dir": str(run_dir), "seed": info.pop("seed"), "frames": frames, **info}
+
+
+def explain_agent(spec: str, env: str, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
+    """Algorithm 1 on an agent trained elsewhere (:mod:`lrprl.agents`: an SB3 zip, or
+    ``package.module:factory``) on the registry robot ``env``: ``(R [h, C], info)``."""
+    from lrprl.agents import load_agent
+
+    actor, config, about = load_agent(spec, env)
+    r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
+    return r, {"agent": spec, "seed": info.pop("seed"), "frames": None, **info, "net": about["kind"], **about}
+
+
+def _explain_policy(actor, config, episodes, rule, sign, seed_at):
+    """``(R, info)`` of a policy in its run config's env, float64, the rollouts included."""
     actor = actor.double()
     states, graph = rollout_states(env_kwargs(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes)
     r = algorithm1(actor, graph, states, rule, sign, seed_at)
     info = {
-        "run_dir": str(run_dir),
         "seed": config["seed"],
-        "frames": frames,
         "steps": int(states.shape[0]),
         "env": config["env"]["name"],
         "net": config["net"]["kind"],
@@ -137,10 +151,13 @@ def explain(
     sign: str = "signed",
     log_to_runs: bool = True,
     seed_at: str = "mean",
+    agents=(),
+    env: str | None = None,
 ) -> dict:
-    """Explain every run found under ``runs``; write relevance.json/.npz and the figures in ``out``."""
+    """Explain every run found under ``runs`` and every agent of ``agents`` (trained elsewhere,
+    on the robot ``env``: :mod:`lrprl.agents`); write relevance.json/.npz and the figures in ``out``."""
     rule = rule or make_rule("epsilon")
-    matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs)
+    matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents, env)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # only once there is something to write
     report = _relevance_report(matrices, infos, skipped)
@@ -151,12 +168,15 @@ def explain(
     return report
 
 
-def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
-    """Algorithm 1 on every done run: ``(matrices, infos, skipped)``; skipped runs say why."""
+def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents=(), env=None):
+    """Algorithm 1 on every done run and every agent: ``(matrices, infos, skipped)``; skipped
+    runs say why."""
     matrices, infos, skipped = [], [], []
-    for run_dir in done_runs(runs, skipped):
+    todo = [(run_dir, explain_run) for run_dir in done_runs(runs, skipped) if runs]
+    todo += [(spec, lambda spec, *a: explain_agent(spec, env, *a)) for spec in agents]
+    for run_dir, explain_one in todo:
         try:
-            r, info = explain_run(run_dir, episodes, rule, sign, seed_at)
+            r, info = explain_one(run_dir, episodes, rule, sign, seed_at)
         except (ValueError, checkpoint.CheckpointError) as e:
             skipped.append({"run_dir": str(run_dir), "reason": str(e)})
             continue
@@ -167,7 +187,7 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
             continue
         matrices.append(r)
         infos.append(info)
-        if log_to_runs:
+        if log_to_runs and "agent" not in info:
             message = relevance_message(
                 r,
                 info["frames"],
@@ -178,7 +198,7 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs):
             )
             log_relevance(run_dir, message)
     if not matrices:
-        raise ValueError(f"no explainable run under {list(map(str, runs))}: {skipped}")
+        raise ValueError(f"no explainable run under {list(map(str, runs)) + list(agents)}: {skipped}")
     return matrices, infos, skipped
 
 

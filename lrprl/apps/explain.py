@@ -5,6 +5,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import OmegaConf
 
+from lrprl.agents import check_agents
 from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import ExplainConfig, explain_dir
 from lrprl.apps.train import CONF_DIR
@@ -18,8 +19,12 @@ register()
 def main(cfg) -> None:
     with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError)):
         check_keys(plain_config(cfg), ExplainConfig)  # before torch loads
-        out = check_output_dir(explain_dir(cfg.out, cfg.runs), "out")  # before a run's log is touched
-        check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
+        check_agents(cfg.agents, cfg.robot)
+        out = check_output_dir(
+            explain_dir(cfg.out, cfg.runs, cfg.agents), "out"
+        )  # before a run's log is touched
+        if cfg.runs or not cfg.agents:
+            check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
     from lrprl.analysis.heatmap_reading import describe, describe_counts
@@ -33,11 +38,26 @@ def main(cfg) -> None:
         rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
         rule = make_rule(rule.pop("name"), **rule)
         report = explain(
-            list(cfg.runs), out, cfg.episodes, rule, cfg.sign.name, cfg.log_to_runs, cfg.seed_at.name
+            list(cfg.runs),
+            out,
+            cfg.episodes,
+            rule,
+            cfg.sign.name,
+            cfg.log_to_runs,
+            cfg.seed_at.name,
+            list(cfg.agents),
+            cfg.robot,
         )
     print(
         f"explained {len(report['per_run'])} run(s) of {report['env']} ({report['net']}); skipped {len(report['skipped'])}"
     )
+    for info in report["per_run"]:
+        if "agent" in info:
+            print(
+                f"  {info['agent']}: {info['kind']}, explained at its {info['explained']} (action {info['action']}(loc))"
+            )
+    for skip in report["skipped"]:
+        print(f"  skipped {skip['run_dir']}: {skip['reason']}")
     for entity, imp in zip(report["entities"], report["entity_importance"]):
         print(f"  {entity:<14} {imp:5.2f} {'#' * round(20 * imp)}")
     for line in describe(report["reading"], report["actions"]):  # the paper's Figure 1 readings

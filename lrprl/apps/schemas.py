@@ -14,6 +14,10 @@ from lrprl.config import RuleConfig, SeedAt, Sign
 @dataclass
 class ExplainConfig:
     runs: list[str] = field(default_factory=list)  # run directories and/or sweep directories
+    # agents trained elsewhere (lrprl.agents): Stable-Baselines3 model .zip files and/or PyTorch
+    # modules as package.module:factory, on the robot `robot`
+    agents: list[str] = field(default_factory=list)
+    robot: str | None = None  # the robot of `agents` (a registry name or gymnasium id)
     episodes: int = 20  # per run (paper: 10 seeds × 20 episodes)
     rule: RuleConfig = field(default_factory=RuleConfig)
     sign: Sign = Sign.signed
@@ -117,12 +121,16 @@ def report_dir(out, sweeps) -> str:
     )
 
 
-def explain_dir(out, runs) -> str:
-    """Where lrprl-explain writes: ``out``, else ``<first run or sweep>/explain``."""
+def explain_dir(out, runs, agents=()) -> str:
+    """Where lrprl-explain writes: ``out``, else ``<first run or sweep>/explain``, else beside the
+    first agent's zip (``<dir>/<name>-explain``)."""
     if out:
         return str(out)
     if runs:
         return f"{runs[0]}/explain"
+    if agents and str(agents[0]).endswith(".zip"):
+        return str(agents[0]).removesuffix(".zip") + "-explain"
     raise ValueError(
-        "lrprl-explain needs runs=[DIR,...]; usage: lrprl-explain runs=[DIR,...] (run or sweep directories) [episodes=20] [out=DIR]"
+        "lrprl-explain needs runs=[DIR,...] or agents=[...] robot=ROBOT out=DIR; usage: lrprl-explain runs=[DIR,...] "
+        "(run or sweep directories) [episodes=20] [out=DIR], or agents=[model.zip | package.module:factory] robot=walker2d"
     )
