@@ -17,7 +17,7 @@ SB3 PPO (Gaussian)              ``action_net(mlp_extractor.policy_net(s))``     
 ==============================  ================================================  ============
 
 (SB3 maps actions from [-1, 1] to the env's bounds; the registry robots' bounds are [-1, 1].)
-An SB3 model is read with SB3's own loader (``pip install 'lrprl[sb3]'``); observation
+An SB3 model is read with SB3's own loader (the extra ``lrprl[sb3]``); observation
 normalisation kept outside the model (a ``VecNormalize``) is not part of it. A policy whose
 observation or action size does not fit the robot is refused in one line naming both sizes.
 """
@@ -104,7 +104,7 @@ def _sb3(path: str):
         from stable_baselines3.common.save_util import load_from_zip_file
     except ImportError:
         raise ValueError(
-            f"agent {path}: reading Stable-Baselines3 models needs stable-baselines3 (pip install 'lrprl[sb3]')"
+            f"agent {path}: reading Stable-Baselines3 models needs stable-baselines3 (the extra lrprl[sb3]: pip install '.[sb3]')"
         ) from None
     try:
         data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
