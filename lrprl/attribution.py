@@ -31,7 +31,7 @@ from torch import nn
 from lrprl.envs.entities import EntityGraph
 from lrprl.envs.transforms import ToGraph
 from lrprl.lrp import LRP, make_rule
-from lrprl.lrp.engine import policy_module
+from lrprl.lrp.engine import first_output, policy_module
 from lrprl.nets.builders import GNPolicy
 
 LRP_RULES = {"lrp_epsilon": "epsilon", "lrp_alphabeta": "alphabeta", "lrp_zplus": "zplus"}
@@ -60,8 +60,8 @@ class FlatPolicy(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         if self.to_graph is None:
-            return self.policy(obs)[0]
-        return self.policy(*self.to_graph.graph_of(obs))[0]
+            return first_output(self.policy(obs))
+        return first_output(self.policy(*self.to_graph.graph_of(obs)))
 
 
 def per_entity(values: torch.Tensor, graph: EntityGraph) -> torch.Tensor:

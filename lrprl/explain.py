@@ -88,17 +88,38 @@ def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_a
     ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor, config, frames = load_policy(run_dir)
     r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
-    return r, {"run_dir": str(run_dir), "seed": info.pop("seed"), "frames": frames, **info}
+    return r, described(str(run_dir), config, frames, {}) | info
 
 
-def explain_agent(spec: str, env: str, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
-    """Algorithm 1 on an agent trained elsewhere (:mod:`lrprl.agents`: an SB3 zip, or
-    ``package.module:factory``) on the registry robot ``env``: ``(R [h, C], info)``."""
+def policies(runs, agents=(), robot: str | None = None, skipped: list | None = None):
+    """The policies to analyse: every done run's under ``runs`` (:func:`load_policy`), then every
+    agent of ``agents`` trained elsewhere on ``robot`` (:func:`lrprl.agents.load_agent`), as
+    ``(source, actor, config, frames, about)``; one that cannot load goes to ``skipped`` with
+    the reason (the others go on). ``about`` is ``{}`` for a run, what the agent is for an agent."""
     from lrprl.agents import load_agent
 
-    actor, config, about = load_agent(spec, env)
-    r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
-    return r, {"agent": spec, "seed": info.pop("seed"), "frames": None, **info, "net": about["kind"], **about}
+    skipped = [] if skipped is None else skipped
+    for run_dir in done_runs(runs, skipped) if runs else ():
+        try:
+            actor, config, frames = load_policy(run_dir)
+        except (ValueError, checkpoint.CheckpointError) as e:
+            skipped.append({"run_dir": str(run_dir), "reason": str(e)})
+            continue
+        yield str(run_dir), actor, config, frames, {}
+    for spec in agents:
+        try:
+            actor, config, about = load_agent(spec, robot)
+        except ValueError as e:
+            skipped.append({"run_dir": spec, "reason": str(e)})
+            continue
+        yield spec, actor, config, None, {"agent": spec, **about}
+
+
+def described(source: str, config: dict, frames, about: dict) -> dict:
+    """What a result records of the policy it is of: its run (or agent), seed, frames, env, net."""
+    head = {"agent": source} if about else {"run_dir": source}
+    net = about.get("kind", config["net"]["kind"])
+    return head | {"seed": config["seed"], "frames": frames, "env": config["env"]["name"], "net": net} | about
 
 
 def _explain_policy(actor, config, episodes, rule, sign, seed_at):
@@ -106,15 +127,11 @@ def _explain_policy(actor, config, episodes, rule, sign, seed_at):
     actor = actor.double()
     states, graph = rollout_states(env_kwargs(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes)
     r = algorithm1(actor, graph, states, rule, sign, seed_at)
-    info = {
-        "seed": config["seed"],
+    return r, {
         "steps": int(states.shape[0]),
-        "env": config["env"]["name"],
-        "net": config["net"]["kind"],
         "actions": list(graph.action_names),
         "entities": list(graph.entities),
     }
-    return r, info
 
 
 def log_relevance(run_dir: Path, message: dict) -> None:
@@ -172,14 +189,9 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents=(), e
     """Algorithm 1 on every done run and every agent: ``(matrices, infos, skipped)``; skipped
     runs say why."""
     matrices, infos, skipped = [], [], []
-    todo = [(run_dir, explain_run) for run_dir in done_runs(runs, skipped) if runs]
-    todo += [(spec, lambda spec, *a: explain_agent(spec, env, *a)) for spec in agents]
-    for run_dir, explain_one in todo:
-        try:
-            r, info = explain_one(run_dir, episodes, rule, sign, seed_at)
-        except (ValueError, checkpoint.CheckpointError) as e:
-            skipped.append({"run_dir": str(run_dir), "reason": str(e)})
-            continue
+    for run_dir, actor, config, frames, about in policies(runs, agents, env, skipped):
+        r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
+        info = described(run_dir, config, frames, about) | info
         if infos and (info["actions"], info["entities"]) != (infos[0]["actions"], infos[0]["entities"]):
             skipped.append(
                 {"run_dir": str(run_dir), "reason": "different actions/entities from the first run"}

@@ -270,20 +270,16 @@ def faithfulness(
     random_orders: int = 10,
     max_states: int = 500,
     pool: int = 64,
+    agents=(),
+    robot: str | None = None,
 ) -> dict:
-    """Every done run under ``runs``, each agent in float64: ``faithfulness.json`` (the summary
-    and each agent's own results), ``faithfulness.md`` (the report section) and the figures in ``out``."""
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.explain import load_policy
-    from lrprl.run import done_runs
+    """Every done run under ``runs`` and every agent of ``agents`` trained elsewhere on ``robot``
+    (:mod:`lrprl.agents`), each in float64: ``faithfulness.json`` (the summary and each agent's
+    own results), ``faithfulness.md`` (the report section) and the figures in ``out``."""
+    from lrprl.explain import described, policies
 
     per_run, skipped = [], []
-    for run_dir in done_runs(runs, skipped):
-        try:
-            actor, config, frames = load_policy(run_dir)
-        except (ValueError, CheckpointError) as e:  # one unreadable policy does not stop the others
-            skipped.append({"run_dir": str(run_dir), "reason": str(e)})
-            continue
+    for run_dir, actor, config, frames, about in policies(runs, agents, robot, skipped):
         r = agent_faithfulness(actor.double(), config, episodes, methods, references, random_orders, max_states, pool,
                                seed=config["seed"])  # fmt: skip
         if per_run and (r["entities"], r["actions"]) != (per_run[0]["entities"], per_run[0]["actions"]):
@@ -291,10 +287,9 @@ def faithfulness(
                 {"run_dir": str(run_dir), "reason": "different actions/entities from the first run"}
             )
             continue
-        per_run.append(r | {"run_dir": str(run_dir), "seed": config["seed"], "frames": frames,
-                            "env": config["env"]["name"], "net": config["net"]["kind"]})  # fmt: skip
+        per_run.append(r | described(run_dir, config, frames, about))
     if not per_run:
-        raise ValueError(f"no done run under {list(map(str, runs))}: {skipped}")
+        raise ValueError(f"no done run under {list(map(str, runs)) + list(agents)}: {skipped}")
     settings = {"episodes": episodes, "methods": list(methods), "references": list(references),
                 "random_orders": random_orders, "max_states": max_states}  # fmt: skip
     return write(out, per_run, skipped, settings)

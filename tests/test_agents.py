@@ -153,3 +153,15 @@ def test_wrong_agents_get_one_line(zips, tmp_path):
         check_agents([str(zips["sac"])], None)
     with pytest.raises(ValueError, match="package.module:factory"):
         check_agents(["just-a-name"], "walker2d")
+
+
+def test_faithfulness_of_sb3_agents(zips, tmp_path):
+    from lrprl.faithfulness import faithfulness
+
+    summary = faithfulness(
+        [], tmp_path / "f", episodes=2, methods=["lrp_epsilon", "gradient_x_input"], references=["zero"],
+        random_orders=1, max_states=20, pool=8, agents=[str(zips["ppo"])], robot="walker2d",
+    )  # fmt: skip
+    per_run = __import__("json").loads((tmp_path / "f" / "faithfulness.json").read_text())["per_run"]
+    assert [r["agent"] for r in per_run] == [str(zips["ppo"])]
+    assert per_run[0]["net"] == "sb3-ppo" and summary["env"] == "walker2d"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hydra
 
+from lrprl.agents import check_agents
 from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
@@ -17,7 +18,8 @@ register()
 def main(cfg) -> None:
     with one_line_errors("lrprl-faithfulness", (ValueError, FileNotFoundError)):
         check_keys(plain_config(cfg), FaithfulnessConfig)  # before torch loads
-        out = check_output_dir(faithfulness_dir(cfg.out, cfg.runs), "out")
+        check_agents(cfg.agents, cfg.robot)
+        out = check_output_dir(faithfulness_dir(cfg.out, cfg.runs, cfg.agents), "out")
         for name in ("episodes", "pool"):
             if cfg[name] < 1:
                 raise ValueError(f"{name}={cfg[name]}: must be at least 1")
@@ -27,7 +29,8 @@ def main(cfg) -> None:
             )
         if not cfg.methods or not cfg.references:
             raise ValueError("methods and references must each name at least one")
-        check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
+        if cfg.runs or not cfg.agents:
+            check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
     from lrprl.checkpoint import CheckpointError
@@ -45,6 +48,8 @@ def main(cfg) -> None:
             cfg.random_orders,
             cfg.max_states,
             cfg.pool,
+            list(cfg.agents),
+            cfg.robot,
         )
     print(
         f"{len(summary['agents'])} agent(s) of {summary['env']} ({summary['net']}); skipped {len(summary['skipped'])}"

@@ -50,6 +50,8 @@ class Reference(Enum):
 @dataclass
 class FaithfulnessConfig:
     runs: list[str] = field(default_factory=list)  # trained run directories and/or sweep directories
+    agents: list[str] = field(default_factory=list)  # agents trained elsewhere (as lrprl-explain's)
+    robot: str | None = None  # the robot of `agents`
     episodes: int = 20  # paired episodes per condition and agent
     references: list[Reference] = field(default_factory=lambda: list(Reference))
     methods: list[Method] = field(default_factory=lambda: list(Method))
@@ -60,14 +62,18 @@ class FaithfulnessConfig:
     torch_threads: int = 0
 
 
-def faithfulness_dir(out, runs) -> str:
-    """Where lrprl-faithfulness writes: ``out``, else ``<first run or sweep>/faithfulness``."""
+def faithfulness_dir(out, runs, agents=()) -> str:
+    """Where lrprl-faithfulness writes: ``out``, else ``<first run or sweep>/faithfulness``, else
+    beside the first agent's zip (``<dir>/<name>-faithfulness``)."""
     if out:
         return str(out)
     if runs:
         return f"{runs[0]}/faithfulness"
+    if agents and str(agents[0]).endswith(".zip"):
+        return str(agents[0]).removesuffix(".zip") + "-faithfulness"
     raise ValueError(
-        "lrprl-faithfulness needs runs=[DIR,...]; usage: lrprl-faithfulness runs=[DIR,...] (run or sweep directories) [episodes=20] [out=DIR]"
+        "lrprl-faithfulness needs runs=[DIR,...] or agents=[...] robot=ROBOT; usage: lrprl-faithfulness runs=[DIR,...] "
+        "(run or sweep directories) [episodes=20] [out=DIR], or agents=[model.zip | package.module:factory] robot=walker2d"
     )
 
 

@@ -106,7 +106,8 @@ def seed_relevance(loc: torch.Tensor) -> torch.Tensor:
     return torch.diag_embed(loc).movedim(-2, 0) if h else loc.unsqueeze(0)
 
 
-def _first(output) -> torch.Tensor:
+def first_output(output) -> torch.Tensor:
+    """A network's explained output: its first, where it returns several (``(μ, σ)``)."""
     return output[0] if isinstance(output, tuple | list) else output
 
 
@@ -185,10 +186,12 @@ class LRP:
         ctx = Context(self.rule, masks=self._masks(dtype))
         if self.reference is not None:  # every rule's x, z become differences from x̄'s pass
             with Recorder(self.recorded) as ctx.reference:
-                loc_ref = _first(policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in self.keys]))
+                loc_ref = first_output(
+                    policy(*[self.reference.get(k).to(dtype).unsqueeze(0) for k in self.keys])
+                )
         inputs = [td.get(k).to(dtype) for k in self.keys]
         with Recorder(self.recorded) as recorded:
-            loc = _first(policy(*inputs))
+            loc = first_output(policy(*inputs))
         explained = loc if self.seed_at == "mean" else torch.tanh(loc)
         if self.reference is not None:
             explained = explained - (loc_ref if self.seed_at == "mean" else torch.tanh(loc_ref))
@@ -200,7 +203,7 @@ class LRP:
                 chunk = replay.select(slice(i, i + self.chunk_size))
                 # the chunk's inputs along the action axis: views, no copy
                 copies = [x[chunk].expand(h, *x[chunk].shape).requires_grad_(True) for x in inputs]
-                replayed = _first(policy(*copies))
+                replayed = first_output(policy(*copies))
                 if not self.checked:
                     check_routing(replayed, policy)
                     self.checked = True
