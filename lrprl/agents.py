@@ -131,24 +131,24 @@ def _sb3(path: str):
         raise ValueError(
             f"agent {path}: observation shape {obs}, action shape {act}; lrprl explains flat Box spaces"
         )
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    extractor = policy.actor.features_extractor if kind in ("sac", "td3") else policy.pi_features_extractor
+    if not isinstance(extractor, FlattenExtractor):  # (of a flat Box observation: the identity, left out)
+        raise ValueError(
+            f"agent {path}: features extractor {type(extractor).__name__}; lrprl explains MLP policies"
+        )
     if kind == "sac":
-        actor = policy.actor
-        net = nn.Sequential(actor.features_extractor, actor.latent_pi, actor.mu)
-        squash = "tanh"
+        net, squash = nn.Sequential(policy.actor.latent_pi, policy.actor.mu), "tanh"
     elif kind == "td3":
-        actor = policy.actor
-        layers = list(actor.mu)
+        layers = list(policy.actor.mu)
         if not layers or not isinstance(layers[-1], nn.Tanh):
             raise ValueError(f"agent {path}: a TD3 actor that does not end in Tanh")
-        net, squash = nn.Sequential(actor.features_extractor, *layers[:-1]), "tanh"
+        net, squash = nn.Sequential(*layers[:-1]), "tanh"
     else:
         if getattr(policy, "squash_output", False) or not hasattr(policy, "action_net"):
             raise ValueError(f"agent {path}: a PPO policy without a Gaussian mean (action_net)")
-        extractor = (
-            policy.pi_features_extractor if not policy.share_features_extractor else policy.features_extractor
-        )
-        net = nn.Sequential(extractor, policy.mlp_extractor.policy_net, policy.action_net)
-        squash = "clip"
+        net, squash = nn.Sequential(policy.mlp_extractor.policy_net, policy.action_net), "clip"
     return net.float(), squash, f"sb3-{kind}", (obs[0], act[0])
 
 

@@ -181,11 +181,18 @@ def render_episode(
     rule=None,
     seed_at: str = "mean",
     gif: tuple[int | None, int] = (None, 1),
+    robot: str | None = None,
 ) -> dict:
-    """The episode's video, timeline and log in ``out`` (module docstring): what was written."""
+    """The episode's video, timeline and log in ``out`` (module docstring): what was written.
+    ``run_dir`` is a trained run's directory or, with ``robot``, an agent trained elsewhere
+    (:mod:`lrprl.agents`: an SB3 zip or ``package.module:factory``)."""
+    from lrprl.agents import load_agent
     from lrprl.render_outputs import write_log, write_timeline, write_videos
 
-    actor, config, frames = load_policy(Path(run_dir))
+    if robot is None:
+        actor, config, frames = load_policy(Path(run_dir))
+    else:
+        (actor, config, _), frames = load_agent(str(run_dir), robot), None
     env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
     graph = env.entity_graph
     full = entity_graph(config["env"]["name"], bool(config["env"].get("include_rootx")))

@@ -165,3 +165,19 @@ def test_faithfulness_of_sb3_agents(zips, tmp_path):
     per_run = __import__("json").loads((tmp_path / "f" / "faithfulness.json").read_text())["per_run"]
     assert [r["agent"] for r in per_run] == [str(zips["ppo"])]
     assert per_run[0]["net"] == "sb3-ppo" and summary["env"] == "walker2d"
+
+
+def test_an_sb3_agent_on_video(zips, tmp_path):
+    """lrprl-video agent=model.zip robot=walker2d: one frame per step, the steps' relevance logged."""
+    import imageio.v3 as iio
+
+    from lrprl.mcap_log import read_log
+    from lrprl.render import NoRenderer, render_episode
+
+    try:
+        info = render_episode(str(zips["sac"]), tmp_path / "video", "foot", 96, 128, robot="walker2d")
+    except NoRenderer as e:
+        pytest.skip(str(e))
+    video = iio.imread(tmp_path / "video" / "episode.mp4", index=None)
+    assert len(video) == info["steps"] and info["frames"] is None
+    assert len(read_log(tmp_path / "video" / "episode.mcap").topic("/relevance/step")) == info["steps"]

@@ -80,8 +80,10 @@ def faithfulness_dir(out, runs, agents=()) -> str:
 @dataclass
 class VideoConfig:
     run: str | None = None  # a trained run directory
+    agent: str | None = None  # or an agent trained elsewhere (lrprl-explain's agents=), on `robot`
+    robot: str | None = None
     action: str = "all"  # colour by one action's relevance, or all = the sum of |R| over actions
-    out: str | None = None  # default: <run>/video
+    out: str | None = None  # default: <run>/video (an agent's zip: <dir>/<name>-video)
     height: int = 240
     width: int = 320
     fps: int = 20

@@ -14,6 +14,7 @@ from pathlib import Path  # noqa: E402
 import hydra  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
+from lrprl.agents import check_agents  # noqa: E402
 from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
 from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
@@ -27,8 +28,45 @@ register()
 def main(cfg) -> None:
     with one_line_errors("lrprl-video", (ValueError, FileNotFoundError)):  # before torch loads
         check_keys(plain_config(cfg), VideoConfig)
-        if not cfg.run:
-            raise ValueError("usage: lrprl-video run=DIR [action=all|<action>] [out=DIR]")
+        if not cfg.run and not cfg.agent:
+            raise ValueError(
+                "usage: lrprl-video run=DIR [action=all|<action>] [out=DIR], or agent=<model.zip | package.module:factory> robot=ROBOT"
+            )
+    if cfg.agent:
+        with one_line_errors("lrprl-video", (ValueError, FileNotFoundError)):
+            check_agents([cfg.agent], cfg.robot)
+            if not cfg.out and not cfg.agent.endswith(".zip"):
+                raise ValueError(f"agent={cfg.agent}: give out=DIR for a module's video")
+        source, robot, default_out = cfg.agent, cfg.robot, cfg.agent.removesuffix(".zip") + "-video"
+    else:
+        source, robot, default_out = cfg.run, None, Path(cfg.run) / "video"
+        _check_run(cfg)
+    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError)):
+        if cfg.gif_every < 1 or (cfg.gif_steps is not None and cfg.gif_steps < 1):
+            raise ValueError(f"gif_steps={cfg.gif_steps}, gif_every={cfg.gif_every}: both must be at least 1")
+        out = check_output_dir(cfg.out or default_out, "out")
+    from lrprl.checkpoint import CheckpointError
+    from lrprl.lrp import make_rule
+    from lrprl.render import NoRenderer, render_episode
+
+    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError, CheckpointError, NoRenderer)):
+        rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
+        rule = make_rule(rule.pop("name"), **rule)
+        start = time.perf_counter()
+        info = render_episode(
+            source, out, cfg.action, cfg.height, cfg.width, cfg.fps, rule, cfg.seed_at.name,
+            gif=(cfg.gif_steps, cfg.gif_every), robot=robot,
+        )  # fmt: skip
+    print(
+        f"{info['steps']} steps, return {info['return']:.2f}, coloured by {info['action']} ({time.perf_counter() - start:.1f} s)"
+    )
+    for f in info["files"]:
+        print(f"-> {f}")
+
+
+def _check_run(cfg) -> None:
+    """A trained run that is done and has a policy to load, told before torch loads."""
+    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError)):
         result = read_result(cfg.run)
         if result is None:
             raise FileNotFoundError(f"run={cfg.run}: no trained run there (no readable result.json)")
@@ -39,26 +77,6 @@ def main(cfg) -> None:
         problem = policy_problem(cfg.run)
         if problem:
             raise ValueError(f"run={cfg.run}: {problem}")
-        if cfg.gif_every < 1 or (cfg.gif_steps is not None and cfg.gif_steps < 1):
-            raise ValueError(f"gif_steps={cfg.gif_steps}, gif_every={cfg.gif_every}: both must be at least 1")
-        out = check_output_dir(cfg.out or Path(cfg.run) / "video", "out")
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.lrp import make_rule
-    from lrprl.render import NoRenderer, render_episode
-
-    with one_line_errors("lrprl-video", (ValueError, FileNotFoundError, CheckpointError, NoRenderer)):
-        rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)
-        rule = make_rule(rule.pop("name"), **rule)
-        start = time.perf_counter()
-        info = render_episode(
-            cfg.run, out, cfg.action, cfg.height, cfg.width, cfg.fps, rule, cfg.seed_at.name,
-            gif=(cfg.gif_steps, cfg.gif_every),
-        )  # fmt: skip
-    print(
-        f"{info['steps']} steps, return {info['return']:.2f}, coloured by {info['action']} ({time.perf_counter() - start:.1f} s)"
-    )
-    for f in info["files"]:
-        print(f"-> {f}")
 
 
 if __name__ == "__main__":
