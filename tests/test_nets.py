@@ -80,3 +80,21 @@ def test_actor_and_critic_shapes(robot, net):
     assert qvalue(td)["state_action_value"].shape == (4, 1)
     batch = env.rollout(3).expand(5, 3)  # arbitrary leading dims
     assert qvalue(actor(batch))["state_action_value"].shape == (5, 3, 1)
+
+
+def test_the_papers_gn_keeps_the_state_of_earlier_checkpoints():
+    """The paper's GN (every variant option at its default) holds exactly the tensors of lrprl
+    0.2's — Linear weights and biases, the aggregations' constants — so a run checkpointed before
+    the variants existed resumes (its stacked state has these keys and no others)."""
+    from tensordict import TensorDict
+
+    from lrprl.envs import entity_graph
+    from lrprl.nets.builders import GNPolicy, GNQValue
+
+    g = entity_graph("walker2d")
+    for net in (GNPolicy(g, 6, (64, 32)), GNQValue(g, 6, (64, 32))):
+        names = {k[-1] for k in TensorDict.from_module(net).keys(True, True)}
+        assert names == {"weight", "bias", "segment", "share"}
+    full = GNPolicy(g, 6, (64, 32), block="full", readout="joint", identity=True)
+    names = {k[-1] for k in TensorDict.from_module(full).keys(True, True)}
+    assert {"senders", "receivers", "identity", "output_edges"} <= names

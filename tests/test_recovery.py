@@ -69,6 +69,11 @@ def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(
         killed, uninterrupted = tmp_path / f"killed/seed{s}", tmp_path / f"full/seed{s}"
         assert (killed / "actor.pt").read_bytes() == (uninterrupted / "actor.pt").read_bytes()
         assert len(list((killed / "checkpoints").glob("0*"))) == checkpoint.KEEP
+    # the training's cost sums its parts: the checkpoint's so far (result.json rounds to 0.1 s),
+    # then the resumed part's (none where the kill came after the last checkpoint)
+    for key in ("cpu_s", "wall_s"):
+        before = round(state["progress"][key], 1)
+        assert before > 0 and resumed[0][f"train_{key}"] >= before + (0.1 if at < 1200 else 0)
 
 
 def test_two_launches_at_once_one_trains_one_refuses(tmp_path):
@@ -101,7 +106,7 @@ def test_a_killed_run_refuses_another_config_and_a_failed_start_does_not(tmp_pat
 
     import lrprl.sac.member
 
-    def broken(*args):
+    def broken(*args, **kwargs):
         raise RuntimeError("out of memory")
 
     monkeypatch.setattr(lrprl.sac.member, "build_actor_critic", broken)

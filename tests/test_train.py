@@ -41,7 +41,9 @@ def test_same_seed_same_result_and_a_done_run_is_not_retrained(tmp_path):
     cfg = config("env=fetch_reach", "net=mlp", "seed=3")
     a = train_run(cfg, tmp_path / "a")
     b = train_run(cfg, tmp_path / "b")
-    assert a == b
+    cost = ("train_wall_s", "train_cpu_s")  # what the training cost: this machine's, this moment's
+    assert {k: v for k, v in a.items() if k not in cost} == {k: v for k, v in b.items() if k not in cost}
+    assert all(a[k] > 0 and b[k] > 0 for k in cost) and a["train_cpu_s"] < a["train_wall_s"] * 2 + 1
     other = train_run(config("env=fetch_reach", "net=mlp", "seed=4"), tmp_path / "c")
     assert other["eval_curve"] != a["eval_curve"]
     mtime = (tmp_path / "a" / "run.mcap").stat().st_mtime_ns

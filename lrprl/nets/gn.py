@@ -94,8 +94,9 @@ class GNBlock(nn.Module):
         super().__init__()
         n_edges = len(senders)
         self.full = full
-        self.register_buffer("senders", torch.as_tensor(senders, dtype=torch.long), persistent=False)
-        self.register_buffer("receivers", torch.as_tensor(receivers, dtype=torch.long), persistent=False)
+        if full:  # (buffers only where used: the paper's block keeps the state of lrprl 0.2's checkpoints)
+            self.register_buffer("senders", torch.as_tensor(senders, dtype=torch.long), persistent=False)
+            self.register_buffer("receivers", torch.as_tensor(receivers, dtype=torch.long), persistent=False)
         context = 2 * node_in + global_in if full else 0
         self.phi_e = nn.Linear(edge_in + context, edge_out)
         self.relu_e = nn.ReLU()
@@ -192,7 +193,10 @@ class GraphNetwork(nn.Module):
             raise ValueError("a GraphNetwork needs at least one block width")
         n_edges, full = len(senders), block == "full"
         self.readout, self.n_blocks = readout, len(hidden)
-        self.register_buffer("identity", torch.eye(n_edges) if identity else torch.empty(0), persistent=False)
+        if identity:
+            self.register_buffer("identity", torch.eye(n_edges), persistent=False)
+        else:
+            self.identity = None
         edge_in, node_in, global_in = edge_dim + (n_edges if identity else 0), node_dim, global_dim
         for i, width in enumerate(hidden):
             last = i == len(hidden) - 1
@@ -208,9 +212,10 @@ class GraphNetwork(nn.Module):
                 raise ValueError("a joint readout needs output_edges (the edge each output is read from)")
             slots = [0] * len(output_edges) if output_slots is None else list(output_slots)
             per_edge = max(slots) + 1
-            self.register_buffer(
-                "output_edges", torch.as_tensor(output_edges, dtype=torch.long), persistent=False
-            )
+            edges = torch.as_tensor(output_edges, dtype=torch.long)
+            self.register_buffer("output_edges", edges, persistent=False)
+            self.register_buffer("output_senders", torch.as_tensor(senders)[edges], persistent=False)
+            self.register_buffer("output_receivers", torch.as_tensor(receivers)[edges], persistent=False)
             # output i: element slots[i] of the head at its edge's row, in a [*B, O·per_edge] flattening
             flat = [k * per_edge + s for k, s in enumerate(slots)]
             self.register_buffer("output_index", torch.as_tensor(flat, dtype=torch.long), persistent=False)
@@ -223,19 +228,17 @@ class GraphNetwork(nn.Module):
         return [getattr(self, f"block{i + 1}") for i in range(self.n_blocks)]
 
     def forward(self, edges, nodes, globals_) -> tuple[torch.Tensor, ...]:
-        if self.identity.numel():
+        if self.identity is not None:
             edges = torch.cat([edges, self.identity.to(edges.dtype).expand(*edges.shape[:-1], -1)], -1)
         for gn_block in self.blocks:
             edges, nodes, globals_ = gn_block(edges, nodes, globals_)
         if self.readout == "global":
             return tuple(head(globals_) for head in self.heads.values())
-        last = self.blocks[-1]
-        per_output = self._joint_inputs(edges, nodes, globals_, last)
+        per_output = self._joint_inputs(edges, nodes, globals_)
         return tuple(head(per_output).flatten(-2)[..., self.output_index] for head in self.heads.values())
 
-    def _joint_inputs(self, edges, nodes, pooled, last: GNBlock) -> torch.Tensor:
+    def _joint_inputs(self, edges, nodes, pooled) -> torch.Tensor:
         """``[e''_k, v''_s_k, v''_r_k, ū]`` for each output's edge k: ``[*B, O, 3H + Fū]``."""
-        k = self.output_edges
-        sender, receiver = end_nodes(nodes, last.senders[k], last.receivers[k])
-        own = edges.index_select(-2, k)
+        sender, receiver = end_nodes(nodes, self.output_senders, self.output_receivers)
+        own = edges.index_select(-2, self.output_edges)
         return torch.cat([own, sender, receiver, broadcast(pooled, own)], -1)

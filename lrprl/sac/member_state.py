@@ -31,6 +31,8 @@ def load_member_sac(loss, k: int, sac: dict) -> None:
     """Write a member's saved networks and temperature (:func:`member_state`'s ``"sac"``) into
     slot ``k`` of the stack."""
     own = loss.state_dict(keep_vars=True)
+    # an empty buffer the networks no longer have (the GN's unused identity of a pre-release 0.3)
+    sac = {k: v for k, v in sac.items() if k in own or v.numel()}
     if own.keys() != sac.keys():
         missing = sorted(set(own) ^ set(sac))[:3]
         raise ValueError(f"the saved SAC state does not fit these networks (keys {missing} differ)")
