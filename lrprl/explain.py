@@ -34,8 +34,18 @@ from lrprl.lrp.algorithm import (
     scores,
 )
 from lrprl.mcap_log import read_log, rewrite_log
-from lrprl.nets.builders import build_actor, net_options
-from lrprl.run import CHECKPOINTS, LOG, POLICY, RESULT, done_runs, find_runs, policy_problem, read_result
+from lrprl.nets.builders import build_actor, build_qvalue, net_options
+from lrprl.run import (
+    CHECKPOINTS,
+    CRITIC,
+    LOG,
+    POLICY,
+    RESULT,
+    done_runs,
+    find_runs,
+    policy_problem,
+    read_result,
+)
 
 EXPLAIN_SEED_OFFSET = 2_000_029
 
@@ -77,6 +87,41 @@ def load_policy(run_dir: Path, device="cpu"):
     else:
         raise checkpoint.CheckpointError(f"checkpoint {ckpt} holds no policy")
     return actor.to(device), config, int(ckpt.name)
+
+
+def load_critics(run_dir: Path, device="cpu"):
+    """``(Q₁, Q₂, config)``: a trained run's twin critics (TensorDictModules writing
+    ``state_action_value``), from its ``critic.pt`` (weights only), or where it has none from its
+    newest checkpoint; a ``CheckpointError`` for a run that kept neither (runs made before lrprl
+    kept its critics ship ``actor.pt`` alone)."""
+    from lrprl.sac.member_state import critic_state
+
+    result = read_result(run_dir)
+    if result is None:
+        raise ValueError(f"{run_dir}: no readable {RESULT}")
+    config = result["config"]
+    path = Path(run_dir) / CRITIC
+    if path.is_file():
+        try:
+            state = torch.load(path, weights_only=True)
+        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as e:
+            raise checkpoint.CheckpointError(
+                f"{path} is unreadable ({path.stat().st_size} bytes): {e}"
+            ) from None
+    else:
+        ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
+        if ckpt is None:
+            raise checkpoint.CheckpointError(
+                f"{run_dir}: no {CRITIC} and no checkpoint (a run that kept only its actor)"
+            )
+        state = critic_state(checkpoint.load_state(ckpt)["sac"])
+    env = make_env(**env_kwargs(config))
+    net = config["net"]
+    critics = [build_qvalue(net["kind"], env.entity_graph, env.action_spec, **net_options(net)) for _ in "12"]
+    env.close()
+    for q, name in zip(critics, ("q1", "q2")):
+        q.module.load_state_dict(state[name])
+    return critics[0].to(device), critics[1].to(device), config
 
 
 def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):

@@ -37,6 +37,7 @@ RESULT = "result.json"
 LOG = "run.mcap"
 CHECKPOINTS = "checkpoints"
 POLICY = "actor.pt"  # the final policy's weights alone: what lrprl-explain needs of a done run
+CRITIC = "critic.pt"  # the final twin critics' weights ({"q1": …, "q2": …}): what the value of a state needs
 LOCK = ".lock"
 STATUSES = ("running", "done", "diverged", "failed", "preempted", "terminated")
 UNHASHED = ("progress", "ensemble")  # config fields that do not change the result

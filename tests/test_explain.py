@@ -8,7 +8,7 @@ import torch
 from helpers import config, run_app
 
 from lrprl import checkpoint
-from lrprl.explain import during_training, find_runs, load_policy
+from lrprl.explain import during_training, find_runs, load_critics, load_policy
 from lrprl.mcap_log import read_log
 from lrprl.sac import train
 
@@ -21,6 +21,39 @@ def sweep(tmp_path_factory):
     (root / "broken").mkdir()
     (root / "broken" / "result.json").write_text(json.dumps({"status": "failed"}))
     return root
+
+
+def test_a_done_run_keeps_its_critics_beside_its_actor(sweep, tmp_path):
+    """``critic.pt`` holds the twin critics the run trained, member by member of the pack (each
+    its own: the two members' differ); loaded weights-only, they are the checkpoint's, and a run
+    without ``critic.pt`` loads them from its checkpoint; one with neither says so in one line."""
+    import shutil
+
+    state = checkpoint.load_state(checkpoint.latest(sweep / "seed0" / "checkpoints"))
+    q1, q2, cfg = load_critics(sweep / "seed0")
+    for i, q in enumerate((q1, q2)):
+        for key, value in q.module.state_dict().items():
+            assert torch.equal(value, state["sac"]["qvalue_network_params." + key][i]), key
+    other, _, _ = load_critics(sweep / "seed1")
+    assert not torch.equal(other.module.mlp[0].weight, q1.module.mlp[0].weight)
+    td = load_policy(sweep / "seed0")[0](_fetch_states())
+    assert q1(td.clone())["state_action_value"].shape == (5, 1)
+    copy = tmp_path / "seed0"
+    shutil.copytree(sweep / "seed0", copy)
+    (copy / "critic.pt").unlink()
+    again, _, _ = load_critics(copy)
+    assert all(
+        torch.equal(a, b) for a, b in zip(again.module.state_dict().values(), q1.module.state_dict().values())
+    )
+    shutil.rmtree(copy / "checkpoints")
+    with pytest.raises(checkpoint.CheckpointError, match="no critic.pt and no checkpoint"):
+        load_critics(copy)
+
+
+def _fetch_states():
+    from lrprl.envs import make_env
+
+    return make_env("fetch_reach", "graph", seed=0).rollout(5)
 
 
 def test_loaded_policy_has_the_checkpointed_weights(sweep):

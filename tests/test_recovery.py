@@ -29,7 +29,9 @@ KILLS = [
 def killed_copy(full, dest, at: int, pruned: bool):
     """The run directory as a SIGKILL right after checkpoint ``at`` leaves it: no result.json,
     checkpoints up to ``at`` (the newest two, or three before the prune), the log as it was."""
-    shutil.copytree(full, dest, ignore=shutil.ignore_patterns("result.json", ".lock", "actor.pt"))
+    shutil.copytree(
+        full, dest, ignore=shutil.ignore_patterns("result.json", ".lock", "actor.pt", "critic.pt")
+    )
     kept = sorted(p for p in (dest / "checkpoints").glob("0*") if int(p.name) <= at)
     for p in (dest / "checkpoints").glob("0*"):
         if p not in kept[-(2 if pruned else 3) :]:
@@ -67,7 +69,8 @@ def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(
         log = read_log(tmp_path / f"killed/seed{s}/run.mcap")
         assert log.complete and [m["frame"] for m in log.topic("/resume")] == [at]
         killed, uninterrupted = tmp_path / f"killed/seed{s}", tmp_path / f"full/seed{s}"
-        assert (killed / "actor.pt").read_bytes() == (uninterrupted / "actor.pt").read_bytes()
+        for kept in ("actor.pt", "critic.pt"):
+            assert (killed / kept).read_bytes() == (uninterrupted / kept).read_bytes(), kept
         assert len(list((killed / "checkpoints").glob("0*"))) == checkpoint.KEEP
     # the training's cost sums its parts: the checkpoint's so far (result.json rounds to 0.1 s),
     # then the resumed part's (none where the kill came after the last checkpoint)

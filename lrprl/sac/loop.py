@@ -357,8 +357,8 @@ class Trainer:
         if _crossed(before, frames, budget["checkpoint_every"]) or end:
             self.checkpoint()
         if end:
-            for m in self.members:
-                m.save_policy()
+            for k, m in enumerate(self.members):
+                m.save_policy(member_state(self.stack.loss, self.stack.optimizer, k)["sac"])
                 m.finish("done")
             self.members = []
 

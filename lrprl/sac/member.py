@@ -22,6 +22,7 @@ from lrprl.mcap_log import McapWriter
 from lrprl.mcap_logger import MCAPLogger
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import build_qvalue, net_options
+from lrprl.sac.member_state import critic_state
 from lrprl.sac.record import Progress, new_result, open_log, write_result
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -128,20 +129,22 @@ class Member:
         }
         checkpoint.save(self.run_dir / run.CHECKPOINTS, self.progress.frames, state, self.buffer, self.chash)
 
-    def save_policy(self) -> None:
+    def save_policy(self, sac: dict) -> None:
         """``actor.pt``: the final policy's weights alone (``lrprl.explain.load_policy`` reads it
-        where there are no checkpoints, e.g. a committed study)."""
-        tmp = self.run_dir / (run.POLICY + ".tmp")
-        torch.save(self.actor.state_dict(), tmp)
-        os.replace(tmp, self.run_dir / run.POLICY)
+        where there are no checkpoints, e.g. a committed study), and ``critic.pt``: the twin
+        critics' (``lrprl.explain.load_critics``), from the member's ``sac`` slice of the stack."""
+        for name, state in ((run.POLICY, self.actor.state_dict()), (run.CRITIC, critic_state(sac))):
+            tmp = self.run_dir / (name + ".tmp")
+            torch.save(state, tmp)
+            os.replace(tmp, self.run_dir / name)
 
     def finish_restored(self) -> None:
         """A run restored at its last frame — killed after its final checkpoint, before it was
         recorded done: what that end writes (``actor.pt`` from the checkpoint, the checkpoints
         pruned), then ``done``."""
-        if not (self.run_dir / run.POLICY).is_file():
+        if not all((self.run_dir / name).is_file() for name in (run.POLICY, run.CRITIC)):
             self.actor.load_state_dict(self.saved["actor"])
-            self.save_policy()
+            self.save_policy(self.saved["sac"])
         checkpoint.prune(self.run_dir / run.CHECKPOINTS)
         self.finish("done")
 

@@ -61,3 +61,11 @@ def export_policy(loss, k: int, policy: torch.nn.Module) -> None:
     """Member ``k``'s policy parameters into ``policy`` (its lone network, for collection-free
     use: evaluation, explanation, the checkpoint's ``actor``)."""
     TensorDict.from_module(policy).update_(loss.actor_network_params[k].data)
+
+
+def critic_state(sac: dict) -> dict:
+    """The twin critics' own state dicts ``{"q1": …, "q2": …}`` from a member's ``"sac"`` slice
+    (:func:`member_state`: the critics' tensors ``[2, …]``, twin i at i)."""
+    prefix = "qvalue_network_params."
+    own = {k.removeprefix(prefix): t for k, t in sac.items() if k.startswith(prefix)}
+    return {f"q{i + 1}": {k: t[i].clone() for k, t in own.items()} for i in range(2)}
