@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -150,6 +150,10 @@ study-walker2d-explain: $(STAMP)     # 3 MLP 256-256 seeds x 300k frames in one 
 study-walker2d-gn: $(STAMP)         # 3 GN 64/32 seeds x 35k frames in one pack on 2 threads (~1 h), LRP
 	-$(TRAIN) -m +experiment=walker2d_gn_explanation $(LAUNCH)
 	bash $(WALKER)/publish.sh gn
+study-walker2d-gn-walk: $(STAMP)    # GN-SAC that walks: the screen's best variant, 3 seeds x 300k frames (resumes; hours a seed)
+	-$(TRAIN) -m +experiment=walker2d_gn_walk $(LAUNCH)
+	bash docs/results/walker2d_gn_walk/publish.sh curve
+	bash docs/results/walker2d_gn_walk/publish.sh ship
 study-walker2d-evaluate-a: $(STAMP)  # 14 settings x seeds 0-2 x 100k frames of MLP 64-64, 3 packs
 	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=0 ensemble.size=3 $(LAUNCH)
 	bash $(WALKER)/publish.sh evaluate

@@ -87,3 +87,23 @@ def test_the_per_seed_heatmaps_paint_each_seeds_own_matrix_under_its_seed(tmp_pa
     assert fig._suptitle.get_text() == "GN: each seed"
     assert not np.allclose(heats[0], heats[1])  # the seeds differ: the panels are not one image
     assert (tmp_path / "s.png").is_file()
+
+
+def test_learning_curves_show_each_runs_evaluations_labelled_by_its_network(tmp_path):
+    from lrprl.analysis.figures import learning_curves_figure
+
+    gn = {"kind": "gn", "gn_block": "full", "gn_hidden": [64, 64, 64], "gn_readout": "joint", "critic": "mlp"}
+    runs = [
+        {"net": gn, "seed": 0, "evals": [{"frame": 10_000, "return": 250.0}, {"frame": 20_000, "return": 900.0}]},
+        {"net": {"kind": "mlp", "mlp_hidden": [256, 256]}, "seed": 2, "evals": [{"frame": 10_000, "return": 300.0}]},
+    ]
+    fig = learning_curves_figure(runs, tmp_path / "curves.png")
+    ax = fig.axes[0]
+    lines = [line for line in ax.get_lines() if line.get_label().startswith(("GN", "MLP"))]
+    assert [line.get_label() for line in lines] == [
+        "GN full 64-64-64, joint readout, MLP critic, seed 0",
+        "MLP 256-256, seed 2",
+    ]
+    assert list(lines[0].get_ydata()) == [250.0, 900.0] and list(lines[0].get_xdata()) == [10_000, 20_000]
+    assert lines[0].get_color() != lines[1].get_color()
+    assert any(list(line.get_ydata()) == [2000.0, 2000.0] for line in ax.get_lines())  # the walking mark

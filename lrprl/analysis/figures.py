@@ -118,6 +118,39 @@ def importance_over_training_figure(frames, importances: np.ndarray, entities, p
     return save(fig, path)
 
 
+def net_label(net: dict) -> str:
+    """A run's network in a few words: ``GN full 64-64-64, global readout, MLP critic``."""
+    if net.get("kind") != "gn":
+        return "MLP " + "-".join(map(str, net.get("mlp_hidden", ())))
+    words = [f"GN {net.get('gn_block', 'simplified')} " + "-".join(map(str, net.get("gn_hidden", ())))]
+    words.append(f"{net.get('gn_readout', 'global')} readout")
+    if net.get("gn_identity"):
+        words.append("identity")
+    if net.get("critic") == "mlp":
+        words.append("MLP critic")
+    return ", ".join(words)
+
+
+def learning_curves_figure(runs: list[dict], path, walking: float = 2000.0):
+    """Deterministic evaluation return against frames, one line per run (``runs``: dicts with
+    ``net``, ``seed`` and ``evals`` ``[{frame, return}]``), coloured by network; ``walking``: the
+    return marked as walking."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    colours = {}
+    for run in runs:
+        label = net_label(run["net"])
+        colour = colours.setdefault(label, f"C{len(colours)}")
+        frames = [e["frame"] for e in run["evals"]]
+        ax.plot(frames, [e["return"] for e in run["evals"]], marker="o", ms=3, color=colour,
+                label=f"{label}, seed {run['seed']}")  # fmt: skip
+    ax.axhline(walking, color="0.5", ls="--", lw=1)
+    ax.set_xlabel("training frames")
+    ax.set_ylabel("evaluation return")
+    ax.set_title("Walker2d: deterministic evaluation while training")
+    ax.legend(fontsize=7)
+    return save(fig, path)
+
+
 def p_values(ax, p: np.ndarray, labels: Sequence[str], title: str, alpha: float = 0.05) -> None:
     """A pairwise p-value matrix, each cell written out, ``*`` where p ≤ ``alpha``."""
     im = ax.imshow(p, vmin=0, vmax=1, cmap="magma_r")
