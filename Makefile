@@ -118,7 +118,7 @@ run: $(STAMP)
 # goal (SAC with initial temperature 0.05, discount 0.95), in three phases that each commit their
 # outputs there; each phase needs only the committed outputs of the one before.
 RECIPE := docs/results/fetch_reach_recipe
-study-fetch-reach-explain: $(STAMP)   # 3 GN 64/32 seeds x 45k frames, their weights, LRP (20 episodes each)
+study-fetch-reach-explain: $(STAMP)   # 10 GN 64/32 seeds x 45k frames, their weights, LRP (20 episodes each)
 	-$(TRAIN) -m +experiment=converged_fetch_reach_explanation $(LAUNCH)
 	bash $(RECIPE)/publish.sh explain
 study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 10 MLP 64-64 seeds x 45k frames in 6 packed ensembles
@@ -246,6 +246,6 @@ bench-sb3: $(STAMP)
 	$(SB3)/bin/python bench/train_throughput.py --sb3
 
 clean:
-	rm -rf $(VENV) $(SB3) outputs runs .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) $(SB3) $(T211) $(TWIN) gpu-bundle* bench/results outputs runs .pytest_cache .ruff_cache *.egg-info
 	find multirun -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

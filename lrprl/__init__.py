@@ -1,3 +1,3 @@
 """lrprl: explain robot policies with graph-network SAC and Layer-wise Relevance Propagation."""
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"

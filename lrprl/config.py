@@ -311,7 +311,10 @@ def check_train(config: dict) -> None:
             len(net["gn_hidden"]) >= 1 and min(net["gn_hidden"]) >= 1,
             "net.gn_hidden must be one or more widths >= 1 (one per GN block), e.g. [256,128]",
         ),
-        (all(w >= 1 for w in net["mlp_hidden"]), "net.mlp_hidden widths must be >= 1"),
+        (
+            len(net["mlp_hidden"]) >= 1 and all(w >= 1 for w in net["mlp_hidden"]),
+            "net.mlp_hidden must be one or more widths >= 1, e.g. [256,256]",
+        ),
         (net.get("gn_readout", "global") in ("global", "joint"), "net.gn_readout must be global or joint"),
         (config["seed"] >= 0 and config["torch_threads"] >= 0, "seed and torch_threads must be >= 0"),
         (config.get("init_buffer", "empty") in ("empty", "keep"), "init_buffer must be empty or keep"),

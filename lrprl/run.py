@@ -306,6 +306,8 @@ def policy_problem(run_dir) -> str | None:
     checkpoints loads its newest readable one; one without needs ``actor.pt``, the zip archive
     that ``torch.save`` writes: an empty or cut file is not one."""
     run_dir = Path(run_dir)
+    if "config" not in (read_result(run_dir) or {}):
+        return f"{run_dir / RESULT} has no config (not written by lrprl-train)"
     if has_checkpoints(run_dir):
         return None
     path = run_dir / POLICY

@@ -227,6 +227,12 @@ def agent(folder, status="done", policy: bytes | None = None):
             ["runs=[{tmp}/cutpolicy]", "out={tmp}/ex"],
             "actor.pt is unreadable (1000 bytes: truncated",
         ),
+        ("lrprl-explain", ["runs=[{tmp}/empty]", "episodes=0"], "episodes=0: must be at least 1"),
+        ("lrprl-explain", ["runs=[{tmp}/noconfig]", "out={tmp}/ex"], "result.json has no config"),
+        ("lrprl-explain", ["agents=[{tmp}/afile]", "out={tmp}/ex"], "robot=<name>"),
+        ("lrprl-explain", ["agents=[{tmp}/model.zip]", "robot=walker2d", "out={tmp}/ex"], "not a zip file"),
+        ("lrprl-explain", ["agents=[nomodule]", "robot=walker2d", "out={tmp}/ex"], "package.module:factory"),
+        ("lrprl-video", ["agent={tmp}/model.zip", "robot=walker2d"], "not a zip file"),
         ("lrprl-faithfulness", [], "usage: lrprl-faithfulness runs=[DIR,...]"),
         ("lrprl-faithfulness", ["runs=[{tmp}/emptypolicy]", "out={tmp}/f"], "actor.pt is unreadable (empty)"),
         ("lrprl-faithfulness", ["runs=[{tmp}/stopped]", "out={tmp}/f"], "status terminated"),
@@ -266,6 +272,9 @@ def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message)
     agent(tmp_path / "stopped", status="terminated")
     (tmp_path / "broken/fetch_reach/mlp/standard/seed0").mkdir(parents=True)
     (tmp_path / "broken/fetch_reach/mlp/standard/seed0/result.json").write_text('{"status": "do')
+    (tmp_path / "noconfig").mkdir()
+    (tmp_path / "noconfig/result.json").write_text('{"status": "done"}')  # valid JSON, not lrprl-train's
+    (tmp_path / "model.zip").write_text("not a model")
     before = sorted(tmp_path.rglob("*"))
     cmd = [f"{BIN}/{app}", *[a.format(tmp=tmp_path) for a in args]]
     if app == "lrprl-train" and not any(a.startswith("hydra.") for a in args):

@@ -168,6 +168,7 @@ def test_a_run_is_judged_by_its_own_files_not_by_what_hydra_last_launched_there(
         ("net.gn_hidden", [64, 0], "one or more widths"),
         ("net.gn_readout", "pooled", "net.gn_readout must be global or joint"),
         ("net.mlp_hidden", [0], "mlp_hidden"),
+        ("net.mlp_hidden", [], "net.mlp_hidden must be one or more widths"),
         ("seed", -1, "seed"),
     ],
 )

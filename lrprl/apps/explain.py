@@ -19,6 +19,8 @@ register()
 def main(cfg) -> None:
     with one_line_errors("lrprl-explain", (ValueError, FileNotFoundError)):
         check_keys(plain_config(cfg), ExplainConfig)  # before torch loads
+        if cfg.episodes < 1:
+            raise ValueError(f"episodes={cfg.episodes}: must be at least 1")
         check_agents(cfg.agents, cfg.robot)
         out = check_output_dir(
             explain_dir(cfg.out, cfg.runs, cfg.agents), "out"
