@@ -162,36 +162,49 @@ class StackedSACLoss(LossModule):
         base = torch.distributions.Normal(loc, scale, validate_args=False).log_prob(preimage).sum(-1)
         return action, base - self.tanh.log_abs_det_jacobian(preimage, action).sum(-1)
 
-    # -- the loss ------------------------------------------------------------------------------
+    # -- the loss, in TorchRL SACLoss's three parts ------------------------------------------
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        t = tensordict
+        """:meth:`qvalue_loss`, :meth:`actor_loss`, :meth:`alpha_loss` of every member, ``[K]``
+        each (the critic's ``f(s)`` computed once and shared by the first two)."""
+        features = self.q_features(self.qvalue_network_params, self._obs(tensordict, self.q_keys))
+        loss_q = self.qvalue_loss(tensordict, features)
+        loss_actor, logp = self.actor_loss(tensordict, features.detach())
+        out = {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": self.alpha_loss(logp)}
+        out |= {"alpha": self.log_alpha.detach().exp(), "entropy": -logp.detach().mean(-1)}
+        return TensorDict(out, batch_size=[self.size])
+
+    def qvalue_loss(self, t: TensorDictBase, features=None) -> torch.Tensor:
+        """``J_Q = mean_b Σ_i (Q_i(s, a) − y)²`` with the TD(0) target ``y`` of the target critics."""
         keys = self.tensor_keys
-        obs, q_obs = [t.get(k) for k in self.obs_keys], [t.get(k) for k in self.q_keys]
-        obs_next = [t.get(("next", *k)) for k in self.obs_keys]
-        q_obs_next = [t.get(("next", *k)) for k in self.q_keys]
         alpha = self.log_alpha.detach().exp()[:, None]
         with torch.no_grad():
-            a_next, logp_next = self.sample(
-                *self.policy(self.actor_network_params, obs_next), t.get(("next", keys.noise))
-            )
-            q_next = self.twin_q(self.target_qvalue_network_params, q_obs_next, a_next)
+            policy = self.policy(self.actor_network_params, self._obs(t, self.obs_keys, "next"))
+            a_next, logp_next = self.sample(*policy, t.get(("next", keys.noise)))
+            q_next = self.twin_q(self.target_qvalue_network_params, self._obs(t, self.q_keys, "next"), a_next)
             next_value = (q_next - (alpha * logp_next)[:, None]).min(1).values
             reward = t.get(("next", keys.reward)).squeeze(-1)
             terminated = t.get(("next", keys.terminated)).squeeze(-1)
             y = td0_return_estimate(self.gamma, next_value, reward, terminated)
-        features = self.q_features(self.qvalue_network_params, q_obs)
-        q = self.twin_q(self.qvalue_network_params, q_obs, t.get(keys.action), features)
-        loss_q = (q - y[:, None]).pow(2).sum(1).mean(-1)
-        action, logp = self.sample(*self.policy(self.actor_network_params, obs), t.get(keys.noise))
-        # Q detached: the same f(s) as the critic's (no gradient reaches θ_Q either way)
-        q_pi = (
-            self.twin_q(self.qvalue_network_params.detach(), q_obs, action, features.detach()).min(1).values
-        )
-        loss_actor = (alpha * logp - q_pi).mean(-1)
-        loss_alpha = (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
-        out = {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha}
-        out |= {"alpha": alpha.squeeze(-1), "entropy": -logp.detach().mean(-1)}
-        return TensorDict(out, batch_size=[self.size])
+        q = self.twin_q(self.qvalue_network_params, self._obs(t, self.q_keys), t.get(keys.action), features)
+        return (q - y[:, None]).pow(2).sum(1).mean(-1)
+
+    def actor_loss(self, t: TensorDictBase, features=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(J_π, log π(ã|s))``: ``J_π = mean_b (α log π(ã|s) − min_i Q_i(s, ã))``, Q detached
+        (``features``: the critic's ``f(s)``, detached, of an earlier call)."""
+        alpha = self.log_alpha.detach().exp()[:, None]
+        policy = self.policy(self.actor_network_params, self._obs(t, self.obs_keys))
+        action, logp = self.sample(*policy, t.get(self.tensor_keys.noise))
+        q_obs = self._obs(t, self.q_keys)
+        q_pi = self.twin_q(self.qvalue_network_params.detach(), q_obs, action, features).min(1).values
+        return (alpha * logp - q_pi).mean(-1), logp
+
+    def alpha_loss(self, logp: torch.Tensor) -> torch.Tensor:
+        """``J_α = mean_b (−log α · (log π(ã|s) + H̄))``."""
+        return (-self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
+
+    @staticmethod
+    def _obs(t: TensorDictBase, keys, under: str | None = None) -> list[torch.Tensor]:
+        return [t.get((under, *k) if under else k) for k in keys]
 
 
 def _nested(keys) -> list[tuple]:
