@@ -16,6 +16,10 @@ def register() -> None:
     from lrprl.config import TrainConfig
     from lrprl.resolvers import register_resolvers
 
+    if not os.environ.get("LRPRL_VERBOSE"):  # PyOpenGL's "No OpenGL_accelerate module loaded"
+        import logging
+
+        logging.getLogger("OpenGL").setLevel(logging.WARNING)
     store = ConfigStore.instance()
     for name, node in (
         ("train", TrainConfig),
