@@ -56,7 +56,9 @@ def load_policy(run_dir: Path, device="cpu"):
     that and ``result.json``); builds only the actor (and one env for its specs)."""
     result = read_result(run_dir)
     if result is None or "config" not in result:
-        raise ValueError(f"{run_dir}: no readable {RESULT}" if result is None else f"{run_dir / RESULT} has no config")
+        raise ValueError(
+            f"{run_dir}: no readable {RESULT}" if result is None else f"{run_dir / RESULT} has no config"
+        )
     config = result["config"]
     ckpt = checkpoint.latest(Path(run_dir) / CHECKPOINTS)
     problem = policy_problem(run_dir) if ckpt is None else None

@@ -94,8 +94,16 @@ def test_learning_curves_show_each_runs_evaluations_labelled_by_its_network(tmp_
 
     gn = {"kind": "gn", "gn_block": "full", "gn_hidden": [64, 64, 64], "gn_readout": "joint", "critic": "mlp"}
     runs = [
-        {"net": gn, "seed": 0, "evals": [{"frame": 10_000, "return": 250.0}, {"frame": 20_000, "return": 900.0}]},
-        {"net": {"kind": "mlp", "mlp_hidden": [256, 256]}, "seed": 2, "evals": [{"frame": 10_000, "return": 300.0}]},
+        {
+            "net": gn,
+            "seed": 0,
+            "evals": [{"frame": 10_000, "return": 250.0}, {"frame": 20_000, "return": 900.0}],
+        },
+        {
+            "net": {"kind": "mlp", "mlp_hidden": [256, 256]},
+            "seed": 2,
+            "evals": [{"frame": 10_000, "return": 300.0}],
+        },
     ]
     fig = learning_curves_figure(runs, tmp_path / "curves.png")
     ax = fig.axes[0]
