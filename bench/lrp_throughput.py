@@ -34,6 +34,18 @@ from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import GNPolicy
 
 
+def timed_together(fns, repeats):
+    """Median seconds of each of ``fns``, run in turn in every repeat (a drift of the machine's
+    speed falls on all alike)."""
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, own in zip(fns, times):
+            start = time.perf_counter()
+            fn()
+            own.append(time.perf_counter() - start)
+    return [statistics.median(t) for t in times]
+
+
 def timed(fn, repeats):
     times = []
     for _ in range(repeats):
@@ -121,9 +133,8 @@ def bench_net(net, args):
                 [x * g for x, g in zip(inputs, grads) if g is not None]
 
     batched(), forward_backward(), hand_written(states)  # warm-up
-    b = timed(batched, args.repeats)
+    b, hand = timed_together([batched, lambda: hand_written(states)], args.repeats)
     fb = timed(forward_backward, args.repeats)
-    hand = timed(lambda: hand_written(states), args.repeats)
     return b, timed(literal, 1) * args.steps / args.literal_steps, fb, hand
 
 
