@@ -18,6 +18,17 @@ Methods (``METHODS``), against one reference state ``x̄`` where they need one:
   players, an absent entity at ``x̄``; 25 permutations, fixed per action, summed by captum in
   float32) — captum (Kokhlikyan et al. 2020), whose
   ``deeplift`` and ``gradient_x_input`` are also the oracles of ``lrp_reference`` and LRP-0.
+
+Methods of an agent whose critics are kept (``CRITIC_METHODS``, ``critics=(Q₁, Q₂)``), each one
+score per state and entity (``[B, 1, C]``) of what the agent's *future* depends on:
+
+* ``critic_advantage`` — the one-step advantage loss of replacing entity c by the reference,
+  ``min_i Q_i(s, tanh μ(s)) − min_i Q_i(s, tanh μ(s̃_c))``: the critic's estimate of what the
+  perturbed action costs from this state on (the performance-difference lemma, Kakade & Langford
+  2002, to first order; one critic evaluation per state and entity, no episodes);
+* ``lrp_value`` — LRP-ε of the state value ``V(s) = Q₁(s, tanh μ(s))`` to the entities, through
+  both of its paths (the critic's state input and the action the actor takes: :class:`StateValue`);
+* ``integrated_gradients_value`` — captum's integrated gradients of the same ``V`` from ``x̄``.
 """
 
 from __future__ import annotations
@@ -32,11 +43,12 @@ from lrprl.envs.entities import EntityGraph
 from lrprl.envs.transforms import ToGraph
 from lrprl.lrp import LRP, make_rule
 from lrprl.lrp.engine import first_output, policy_module
-from lrprl.nets.builders import GNPolicy
+from lrprl.nets.builders import GNPolicy, GNQValue
 
 LRP_RULES = {"lrp_epsilon": "epsilon", "lrp_alphabeta": "alphabeta", "lrp_zplus": "zplus"}
 CAPTUM = ("gradient_x_input", "saliency", "integrated_gradients", "deeplift", "shapley_sampling")
 METHODS = (*LRP_RULES, "lrp_reference", *CAPTUM)
+CRITIC_METHODS = ("critic_advantage", "lrp_value", "integrated_gradients_value")
 UNSIGNED = ("saliency",)  # a magnitude per input: its scores are means of magnitudes anyway
 
 
@@ -64,6 +76,47 @@ class FlatPolicy(nn.Module):
         return first_output(self.policy(*self.to_graph.graph_of(obs)))
 
 
+class StateValue(nn.Module):
+    """``s ↦ V(s) = Q(s, tanh μ(s))`` ``[B, 1]``: a critic of the policy's own deterministic
+    action, a function of the flat observation through both of its paths (the GN critic's graph
+    gathered from ``s`` inside, as :class:`FlatPolicy` does for the policy)."""
+
+    def __init__(self, actor, critic, graph: EntityGraph):
+        super().__init__()
+        self.policy = FlatPolicy(actor, graph)
+        self.q = getattr(critic, "module", critic)  # (the Q net inside its TensorDictModule)
+        self.squash = nn.Tanh()
+        self.to_graph = ToGraph(graph) if isinstance(self.q, GNQValue) else None
+
+    def q_of(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``Q(s, a)`` ``[B, 1]`` on flat observations."""
+        inputs = self.to_graph.graph_of(obs) if self.to_graph is not None else (obs,)
+        return self.q(*inputs, action)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.q_of(obs, self.squash(self.policy(obs)))
+
+
+@torch.no_grad()
+def critic_advantage(actor, critics, graph: EntityGraph, obs: torch.Tensor, reference: torch.Tensor):
+    """``[B, 1, C]``: ``min_i Q_i(s, tanh μ(s)) − min_i Q_i(s, tanh μ(s̃_c))`` with ``s̃_c`` the
+    state with entity c's dims at ``reference`` (what the agent sees; the critic judges the
+    action it then takes from the true state)."""
+    values = [StateValue(actor, q, graph) for q in critics]
+    policy = values[0].policy
+
+    def q_min(action):
+        return torch.minimum(*[v.q_of(obs, action) for v in values]).squeeze(-1)
+
+    base = q_min(torch.tanh(policy(obs)))
+    columns = []
+    for e in graph.entities:
+        seen = obs.clone()
+        seen[..., list(graph.obs_indices[e])] = reference[list(graph.obs_indices[e])]
+        columns.append(base - q_min(torch.tanh(policy(seen))))
+    return torch.stack(columns, -1).unsqueeze(1)
+
+
 def per_entity(values: torch.Tensor, graph: EntityGraph) -> torch.Tensor:
     """``[..., D] → [..., C]``: the sum of each entity's observation dims."""
     return torch.stack([values[..., list(graph.obs_indices[e])].sum(-1) for e in graph.entities], -1)
@@ -78,12 +131,24 @@ def entity_mask(graph: EntityGraph) -> torch.Tensor:
 
 
 def attribute(
-    method: str, actor, graph: EntityGraph, obs: torch.Tensor, reference: torch.Tensor
+    method: str, actor, graph: EntityGraph, obs: torch.Tensor, reference: torch.Tensor, critics=None
 ) -> torch.Tensor:
     """``[B, h, C]``: ``method``'s relevance of each entity for each action, on states ``obs``
-    ``[B, D]`` (in the policy's dtype), against the reference state ``reference`` ``[D]``."""
+    ``[B, D]`` (in the policy's dtype), against the reference state ``reference`` ``[D]``; a
+    critic method's (``critics``: the agent's twin Q TensorDictModules) ``[B, 1, C]``."""
+    if method in CRITIC_METHODS:
+        if critics is None:
+            raise ValueError(f"{method} needs the agent's critics (critic.pt)")
+        if method == "critic_advantage":
+            return critic_advantage(actor, critics, graph, obs, reference)
+        value = StateValue(actor, critics[0], graph)
+        if method == "lrp_value":
+            return LRP(value, graph, make_rule("epsilon"), track_absorbed=False)(f_inputs(obs)).entities
+        return _captum("integrated_gradients", value, graph, obs, reference, 0).unsqueeze(1)
     if method not in METHODS:
-        raise ValueError(f"unknown attribution method {method!r}; valid: {', '.join(METHODS)}")
+        raise ValueError(
+            f"unknown attribution method {method!r}; valid: {', '.join(METHODS + CRITIC_METHODS)}"
+        )
     f = FlatPolicy(actor, graph)
     if method in LRP_RULES or method == "lrp_reference":
         if method == "lrp_reference":  # ε = 0: a unit whose input does not change passes nothing
@@ -96,7 +161,12 @@ def attribute(
     )
 
 
-def _captum(method: str, f: FlatPolicy, graph: EntityGraph, obs, reference, target: int) -> torch.Tensor:
+def f_inputs(obs: torch.Tensor) -> TensorDict:
+    """Flat observations as the ``observation`` key (what a flat network reads)."""
+    return TensorDict({"observation": obs}, batch_size=obs.shape[:-1])
+
+
+def _captum(method: str, f: nn.Module, graph: EntityGraph, obs, reference, target: int) -> torch.Tensor:
     """``[B, C]``: one captum method for the action ``target``."""
     import captum.attr as ca
 

@@ -38,7 +38,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.analysis.stats import mean_ci
-from lrprl.attribution import METHODS, FlatPolicy, attribute
+from lrprl.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
 from lrprl.envs import env_kwargs
 from lrprl.envs.entities import EntityGraph
 from lrprl.envs.factory import batch_envs, make_gym_env
@@ -157,8 +157,12 @@ def agent_faithfulness(
     max_states: int = 500,
     pool: int = 64,
     seed: int = 0,
+    critics=None,
 ) -> dict:
-    """Everything above for one agent (its actor in float64): a JSON-ready dict."""
+    """Everything above for one agent (its actor in float64): a JSON-ready dict. With the agent's
+    twin ``critics`` (float64 too) the critic-based methods (:data:`~lrprl.attribution.CRITIC_METHODS`)
+    are scored beside ``methods``."""
+    methods = list(methods) + (list(CRITIC_METHODS) if critics is not None else [])
     episodes_ = PairedEpisodes(actor, config, pool)
     graph, entities = episodes_.graph, list(episodes_.graph.entities)
     C, D = len(entities), graph.obs_dim
@@ -187,7 +191,7 @@ def agent_faithfulness(
         action_change = _action_change(episodes_, states, singles, value)
         scores = {}
         for method in methods:
-            r = attribute(method, actor, graph, explained, value)
+            r = attribute(method, actor, graph, explained, value, critics)
             scores[method] = {s: importance(r, s).tolist() for s in SCORES}
         orders = {
             f"{m}/{s}": list(np.argsort(-np.asarray(v[s]), kind="stable"))
@@ -279,9 +283,11 @@ def faithfulness(
     from lrprl.explain import described, policies
 
     per_run, skipped = [], []
-    for run_dir, actor, config, frames, about in policies(runs, agents, robot, skipped):
+    found = list(policies(runs, agents, robot, skipped))
+    critics = _critics_of_all(found)
+    for (run_dir, actor, config, frames, about), twins in zip(found, critics):
         r = agent_faithfulness(actor.double(), config, episodes, methods, references, random_orders, max_states, pool,
-                               seed=config["seed"])  # fmt: skip
+                               seed=config["seed"], critics=twins)  # fmt: skip
         if per_run and (r["entities"], r["actions"]) != (per_run[0]["entities"], per_run[0]["actions"]):
             skipped.append(
                 {"run_dir": str(run_dir), "reason": "different actions/entities from the first run"}
@@ -293,6 +299,24 @@ def faithfulness(
     settings = {"episodes": episodes, "methods": list(methods), "references": list(references),
                 "random_orders": random_orders, "max_states": max_states}  # fmt: skip
     return write(out, per_run, skipped, settings)
+
+
+def _critics_of_all(found) -> list:
+    """Each policy's twin critics in float64 where *every* run kept them (``critic.pt`` or a
+    checkpoint), so that all agents are scored by the same methods; else ``None`` for each."""
+    from lrprl.checkpoint import CheckpointError
+    from lrprl.explain import load_critics
+
+    critics = []
+    for source, _, _, _, about in found:
+        if about:  # an agent trained elsewhere: its critics are not read
+            return [None] * len(found)
+        try:
+            q1, q2, _ = load_critics(source)
+        except (ValueError, CheckpointError):
+            return [None] * len(found)
+        critics.append((q1.double(), q2.double()))
+    return critics
 
 
 def write(out, per_run: list[dict], skipped: list[dict], settings: dict) -> dict:

@@ -180,3 +180,29 @@ def _close(a, b, where="$"):
         assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-9, abs=1e-12), where
     else:
         assert a == b, where
+
+
+def test_runs_with_critics_are_scored_by_the_critic_methods_too(tmp_path):
+    """A run that kept its critics (critic.pt) gets the critic-based predictors beside the
+    attribution methods, scored alike; a run without them (the committed agents) does not."""
+    from helpers import config, train_run
+
+    from lrprl.faithfulness import faithfulness
+
+    run = tmp_path / "fetch_reach/mlp/standard/seed0"
+    train_run(config("env=fetch_reach", "net=mlp", "budget.total_frames=600"), run)
+    assert (run / "critic.pt").is_file()
+    small = {k: v for k, v in SMALL.items() if k != "methods"}
+    summary = faithfulness([run], tmp_path / "f", methods=("lrp_epsilon",), references=("zero",), **small)
+    methods = summary["references"]["zero"]["methods"]
+    for m in ("critic_advantage", "lrp_value", "integrated_gradients_value", "lrp_epsilon"):
+        assert {f"{m}/signed", f"{m}/magnitude"} <= set(methods), m
+    assert all(
+        -1 <= m["rank"]["spearman"] <= 1
+        for m in methods.values()
+        if m["rank"]["spearman"] == m["rank"]["spearman"]
+    )
+    without = faithfulness(
+        [AGENTS["mlp"]], tmp_path / "g", methods=("lrp_epsilon",), references=("zero",), **small
+    )
+    assert not any(k.startswith("critic") for k in without["references"]["zero"]["methods"])
