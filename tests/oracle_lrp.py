@@ -4,14 +4,13 @@ the MLP backwards by their submodule names. Not part of the package."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from tensordict import TensorDictBase
 from torch import nn
 
 from lrprl.envs.entities import GOAL, EntityGraph
 from lrprl.envs.transforms import EDGES, GLOBALS, NODES
+from lrprl.lrp.engine import Explanation, seed_relevance  # (the result's layout, shared)
 from lrprl.lrp.rules import Epsilon, aggregation
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 from lrprl.nets.gn import GNBlock, MeanAggregation
@@ -52,47 +51,12 @@ class Recorder:
 SEED_AT = ("mean", "action")
 
 
-@dataclass
-class Explanation:
-    """Relevances for a batch ``*B`` of states and h actions (leading axis = explained action).
-
-    ``inputs``: the relevance of each network input (``edges``/``nodes``/``globals`` or
-    ``observation``), ``[h, *B, ...]``; ``entities`` ``[*B, h, C]`` summed per entity (columns in
-    ``entity_names`` order); ``output`` ``[*B, h]`` the explained values (μ_i, or tanh μ_i with
-    ``seed_at="action"``; with a reference, their change from it); ``absorbed``
-    ``[*B, h]`` the relevance the biases (and ε) took.
-    """
-
-    inputs: dict[str, torch.Tensor]
-    entities: torch.Tensor
-    entity_names: tuple[str, ...]
-    output: torch.Tensor
-    absorbed: torch.Tensor | None
-
-    def _reshape(self, batch) -> Explanation:
-        """From one flat batch axis back to the states' batch shape."""
-        batch = tuple(batch)
-        h = self.output.shape[-1]
-        self.inputs = {k: v.reshape(h, *batch, *v.shape[2:]) for k, v in self.inputs.items()}
-        self.entities = self.entities.reshape(*batch, *self.entities.shape[1:])
-        self.output = self.output.reshape(*batch, h)
-        if self.absorbed is not None:
-            self.absorbed = self.absorbed.reshape(*batch, h)
-        return self
-
-
 def policy_module(actor) -> nn.Module:
     """The GNPolicy/MLPPolicy inside a TorchRL ProbabilisticActor (or the module itself)."""
     for m in actor.modules():
         if isinstance(m, GNPolicy | MLPPolicy):
             return m
     raise TypeError(f"no GN or MLP policy inside {type(actor).__name__}")
-
-
-def seed_relevance(loc: torch.Tensor) -> torch.Tensor:
-    """``R[i, ..., j] = δ_ij μ_j``: one explained action per slice of the leading axis."""
-    h = loc.shape[-1]
-    return torch.diag_embed(loc).movedim(-2, 0) if h else loc.unsqueeze(0)
 
 
 class OracleLRP:

@@ -1,10 +1,10 @@
 """What the agent's future depends on: the critic-based methods (lrprl.attribution.CRITIC_METHODS)."""
 
 import pytest
+import test_lrp as lrp_test
 import torch
 from tensordict import TensorDict
 from test_lrp import states
-from torch import nn
 
 from lrprl.attribution import StateValue, attribute, critic_advantage
 from lrprl.envs import entity_graph
@@ -15,14 +15,7 @@ pytestmark = pytest.mark.fast
 
 
 def randomised(module, bias=True, seed=0):
-    torch.manual_seed(seed)
-    module = module.double()
-    with torch.no_grad():
-        for m in module.modules():
-            if isinstance(m, nn.Linear):
-                m.weight.normal_(0, 0.4)
-                m.bias.normal_(0, 0.1) if bias else m.bias.zero_()
-    return module
+    return lrp_test.randomised(module, bias, seed, weight=0.4, bias_scale=0.1)
 
 
 def test_lrp_of_the_value_follows_both_paths_by_hand():

@@ -22,18 +22,24 @@ def states(robot, net, n=16, seed=0):
 
 
 def policy(robot, net, bias=True, seed=0):
-    torch.manual_seed(seed)
     g = entity_graph(robot)
     h = len(g.action_names)
     p = GNPolicy(g, h, hidden=(24, 12)) if net == "gn" else MLPPolicy(g.obs_dim, h, mlp=(32, 32))
-    p = p.double()
+    return randomised(p, bias, seed)
+
+
+def randomised(module, bias=True, seed=0, weight=0.5, bias_scale=0.2):
+    """``module`` in float64 with every Linear drawn anew (seeded): N(0, weight²) weights, and
+    N(0, bias_scale²) biases or none (``bias=False``: zero)."""
+    torch.manual_seed(seed)
+    module = module.double()
     with torch.no_grad():
-        for m in p.modules():
+        for m in module.modules():
             if isinstance(m, nn.Linear):
-                m.weight.normal_(0, 0.5)
+                m.weight.normal_(0, weight)
                 if m.bias is not None:
-                    m.bias.normal_(0, 0.2) if bias else m.bias.zero_()
-    return p
+                    m.bias.normal_(0, bias_scale) if bias else m.bias.zero_()
+    return module
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -120,6 +126,12 @@ def test_lrp0_equals_gradient_times_input_for_relu_nets(robot, net):
     p = policy(robot, net)
     td = states(robot, net)
     ex = LRP(p, entity_graph(robot), Epsilon(0.0))(td)
+    assert_gradient_times_input(ex, p, td, net, rtol=1e-12, atol=1e-13)
+
+
+def assert_gradient_times_input(ex, p, td, net, rtol, atol):
+    """``ex.inputs`` (relevance of each action, ``[h, B, …]``) is ``x ⊙ ∂μ_i/∂x`` for every
+    action i: plain autograd, h backward passes."""
     keys = [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")] if net == "gn" else ["observation"]
     inputs = [td[k].clone().requires_grad_(True) for k in keys]
     loc, _ = p(*inputs)
@@ -127,7 +139,7 @@ def test_lrp0_equals_gradient_times_input_for_relu_nets(robot, net):
         grads = torch.autograd.grad(loc[..., i].sum(), inputs, retain_graph=True, allow_unused=True)
         for name, x, g in zip(ex.inputs, inputs, grads):
             expected = x * g if g is not None else torch.zeros_like(x)
-            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=1e-12, atol=1e-13)
+            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=rtol, atol=atol)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)

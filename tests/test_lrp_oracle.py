@@ -9,7 +9,7 @@ import pytest
 import torch
 from helpers import ROBOTS
 from oracle_lrp import OracleLRP
-from test_lrp import policy, states
+from test_lrp import assert_gradient_times_input, policy, randomised, states
 from torch import nn
 
 from lrprl.envs import entity_graph
@@ -82,15 +82,8 @@ VARIANTS = [
 
 
 def variant(robot, bias=True, seed=0, **options):
-    torch.manual_seed(seed)
     g = entity_graph(robot)
-    p = GNPolicy(g, len(g.action_names), **options).double()
-    with torch.no_grad():
-        for m in p.modules():
-            if isinstance(m, nn.Linear):
-                m.weight.normal_(0, 0.5)
-                m.bias.normal_(0, 0.2) if bias else m.bias.zero_()
-    return p
+    return randomised(GNPolicy(g, len(g.action_names), **options), bias, seed)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -101,14 +94,7 @@ def test_lrp0_is_gradient_times_input_through_every_gn_variant(robot, options):
     globals; conserved per action, for every block, depth, readout and identity feature."""
     p, td, g = variant(robot, bias=False, **options), states(robot, "gn"), entity_graph(robot)
     ex = LRP(p, g, Epsilon(0.0))(td)
-    keys = [("graph", "edges"), ("graph", "nodes"), ("graph", "globals")]
-    inputs = [td[k].clone().requires_grad_(True) for k in keys]
-    loc, _ = p(*inputs)
-    for i in range(loc.shape[-1]):
-        grads = torch.autograd.grad(loc[..., i].sum(), inputs, retain_graph=True, allow_unused=True)
-        for name, x, grad in zip(ex.inputs, inputs, grads):
-            expected = x * grad if grad is not None else torch.zeros_like(x)
-            torch.testing.assert_close(ex.inputs[name][i], expected.detach(), rtol=1e-10, atol=1e-12)
+    assert_gradient_times_input(ex, p, td, "gn", rtol=1e-10, atol=1e-12)
     constant = ex.absorbed  # the identity one-hot is a constant input: what it gets is absorbed
     if not options["identity"]:
         torch.testing.assert_close(ex.entities.sum(-1), ex.output, rtol=1e-9, atol=1e-12)
