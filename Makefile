@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-critics study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -126,6 +126,9 @@ study-fetch-reach-evaluate: $(STAMP)  # 16 settings x 10 MLP 64-64 seeds x 45k f
 	bash $(RECIPE)/publish.sh evaluate
 study-fetch-reach-faithfulness: $(STAMP)  # test-time faithfulness of the committed GN and MLP agents (~40 min)
 	bash $(RECIPE)/publish.sh faithfulness
+study-fetch-reach-critics: $(STAMP)   # the 10 standard MLP agents again, keeping their critics (one pack, ~25 min), and their faithfulness with the critic's predictors (~30 min)
+	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation 'ensemble.settings=[standard]' ensemble.size=10 seed=0 torch_threads=1 $(LAUNCH)
+	bash $(RECIPE)/publish.sh critics
 study-fetch-reach-report: $(STAMP)    # the report of the committed runs, relevance and faithfulness (seconds)
 	bash $(RECIPE)/publish.sh report
 	@echo "Report: $(RECIPE)/report/report.md"

@@ -8,6 +8,10 @@
 #   faithfulness  lrprl-faithfulness of the committed GN and MLP agents (no training)
 #             -> gn_faithfulness/, mlp_faithfulness/
 #   report    lrprl-report of runs/ with gn_explained/relevance.json and both faithfulness.json -> report/
+#   critics   the evaluation's standard MLP agents retrained to keep their critics (10 seeds, one
+#             pack: multirun/converged_fetch_reach_evaluation/fetch_reach/mlp/standard) ->
+#             critics/seed*/{result.json,actor.pt,critic.pt}, then lrprl-faithfulness of them, the
+#             critic-based predictors beside six attribution methods -> critics_faithfulness/
 #   adapt     multirun/converged_fetch_reach_adaptation -> adaptation/ (every adapted run's result.json), the
 #             adapted runs' sources -> adaptation_sources/seed*/{result.json,actor.pt}, their
 #             lrprl-explain -> adaptation_sources_explained/, one adaptation report per lock mode
@@ -15,7 +19,17 @@
 set -euo pipefail
 DST=docs/results/fetch_reach_recipe
 BIN=${BIN:-.venv/bin}
-case "${1:?usage: publish.sh explain|evaluate|faithfulness|report|adapt}" in
+case "${1:?usage: publish.sh explain|evaluate|faithfulness|critics|report|adapt}" in
+critics)
+  SRC=${CRITICS:-multirun/converged_fetch_reach_evaluation/fetch_reach/mlp/standard}
+  for run in "$SRC"/seed*; do
+    test -f "$run/critic.pt" || { echo "$run: not done with its critics (no critic.pt)" >&2; exit 1; }
+    mkdir -p "$DST/critics/$(basename "$run")"
+    cp "$run/result.json" "$run/actor.pt" "$run/critic.pt" "$DST/critics/$(basename "$run")/"
+  done
+  "$BIN/lrprl-faithfulness" "runs=[$DST/critics]" torch_threads=1 "out=$DST/critics_faithfulness" \
+    "methods=[lrp_epsilon,lrp_reference,gradient_x_input,saliency,integrated_gradients,deeplift]"
+  ;;
 explain)
   SRC=multirun/converged_fetch_reach_explanation/fetch_reach/gn/standard
   for run in "$SRC"/seed*; do
