@@ -18,8 +18,9 @@ import math
 GIB = 2**30
 
 
-def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=False) -> int:
-    """Bytes of one stored transition for ``env`` with ``net`` (``gn`` | ``mlp``)."""
+def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=False, critic=None) -> int:
+    """Bytes of one stored transition for ``env`` with ``net`` (``gn`` | ``mlp``) and its critic
+    (``critic``, default the same kind: a GN actor with an MLP critic stores both observations)."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
     from lrprl.envs import make_env
@@ -29,7 +30,8 @@ def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=Fals
     obs = "graph" if net == "gn" else "flat"
     built = make_env(env, obs=obs, gravity_compensation=gravity_compensation, include_rootx=include_rootx)
     try:
-        rows = built.fake_tensordict().select(*batch_keys(obs_keys(net))).expand(2).clone()
+        keys = list(dict.fromkeys(obs_keys(net) + obs_keys(critic or net)))
+        rows = built.fake_tensordict().select(*batch_keys(keys)).expand(2).clone()
     finally:
         built.close()
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(2))
@@ -46,6 +48,7 @@ def job_mem_gb(config: dict, base_gb: float = 2.0, per_run_gb: float = 0.25) -> 
         config["net"]["kind"],
         env.get("gravity_compensation", False),
         env.get("include_rootx", False),
+        config["net"].get("critic"),
     )
     buffers = runs * int(config["sac"]["buffer_size"]) * row / GIB
     return math.ceil(base_gb + runs * per_run_gb + buffers)

@@ -12,17 +12,25 @@ from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 
 
-@pytest.mark.parametrize("env,net", [("fetch_reach", "mlp"), ("walker2d", "gn")])
-def test_a_runs_buffer_takes_what_the_job_asks_for_it(env, net, tmp_path):
-    cfg = plain_config(config(f"env={env}", f"net={net}", "sac.buffer_size=4000"))
+@pytest.mark.parametrize(
+    "env,net,critic", [("fetch_reach", "mlp", None), ("walker2d", "gn", None), ("walker2d", "gn", "mlp")]
+)
+def test_a_runs_buffer_takes_what_the_job_asks_for_it(env, net, critic, tmp_path):
+    overrides = [f"env={env}", f"net={net}", "sac.buffer_size=4000"] + (
+        [f"net.critic={critic}"] if critic else []
+    )
+    cfg = plain_config(config(*overrides))
     member = open_member(cfg, config_hash(cfg), tmp_path, None, torch.device("cpu"), [])
     try:  # the trainer's own buffer, filled as the trainer fills it: its storage is allocated whole
         rollout = member.env.rollout(10, break_when_any_done=False)
-        member.buffer.extend(rollout.select(*batch_keys(obs_keys(net))))
+        keys = list(dict.fromkeys(obs_keys(net) + obs_keys(critic or net)))  # what the loss reads
+        member.buffer.extend(rollout.select(*batch_keys(keys)))
         taken = member.buffer.storage._storage.bytes()
     finally:
         member.finish("done")
-    assert taken == 4000 * row_bytes(env, net)
+    assert taken == 4000 * row_bytes(env, net, critic=critic)
+    if critic:  # the MLP critic's flat observation is stored beside the GN actor's graph
+        assert row_bytes(env, net, critic=critic) > row_bytes(env, net)
     one = job_mem_gb(cfg | {"ensemble": {"size": 1, "settings": []}})
     ten = job_mem_gb(cfg | {"ensemble": {"size": 5, "settings": ["standard", "block:x"]}})
     assert one * GIB >= 2 * GIB + taken and ten * GIB >= 2 * GIB + 10 * taken
