@@ -126,18 +126,6 @@ def load_critics(run_dir: Path, device="cpu"):
     return critics[0].to(device), critics[1].to(device), config
 
 
-def explain_run(run_dir: Path, episodes: int, rule, sign: str = "signed", seed_at: str = "mean"):
-    """Algorithm 1 on one run: ``(R [h, C], info)``.
-
-    The policy is explained in float64, its rollouts included (:func:`rollout_states`): in
-    float32 the episodes, and so the relevance, move by up to ~1 % between CPUs (other matmul
-    kernels: another summation order, amplified by the closed loop); in float64 they agree to
-    ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
-    actor, config, frames = load_policy(run_dir)
-    r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
-    return r, described(str(run_dir), config, frames, {}) | info
-
-
 def policies(runs, agents=(), robot: str | None = None, skipped: list | None = None):
     """The policies to analyse: every done run's under ``runs`` (:func:`load_policy`), then every
     agent of ``agents`` trained elsewhere on ``robot`` (:func:`lrprl.agents.load_agent`), as
@@ -169,8 +157,13 @@ def described(source: str, config: dict, frames, about: dict) -> dict:
     return head | {"seed": config["seed"], "frames": frames, "env": config["env"]["name"], "net": net} | about
 
 
-def _explain_policy(actor, config, episodes, rule, sign, seed_at):
-    """``(R, info)`` of a policy in its run config's env, float64, the rollouts included."""
+def explain_policy(actor, config, episodes, rule, sign: str = "signed", seed_at: str = "mean"):
+    """Algorithm 1 on one policy in its run config's env: ``(R [h, C], info)``.
+
+    The policy is explained in float64, its rollouts included (:func:`rollout_states`): in
+    float32 the episodes, and so the relevance, move by up to ~1 % between CPUs (other matmul
+    kernels: another summation order, amplified by the closed loop); in float64 they agree to
+    ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor = actor.double()
     states, graph = rollout_states(env_kwargs(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes)
     r = algorithm1(actor, graph, states, rule, sign, seed_at)
@@ -237,7 +230,7 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents=(), e
     runs say why."""
     matrices, infos, skipped = [], [], []
     for run_dir, actor, config, frames, about in policies(runs, agents, env, skipped):
-        r, info = _explain_policy(actor, config, episodes, rule, sign, seed_at)
+        r, info = explain_policy(actor, config, episodes, rule, sign, seed_at)
         info = described(run_dir, config, frames, about) | info
         if infos and (info["actions"], info["entities"]) != (infos[0]["actions"], infos[0]["entities"]):
             skipped.append(

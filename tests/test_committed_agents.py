@@ -2,7 +2,7 @@
 ``lrprl-explain`` over them, without training, gives back their committed explanation
 (``<agents>_explained/relevance.json``) — what ``make explain-agents`` does on a fresh clone —
 on this CPU's matmul kernels and on MKL's other code paths (``MKL_CBWR``: what another x86-64
-CPU runs). Explanations are float64 (lrprl.explain.explain_run): measured, the re-explained
+CPU runs). Explanations are float64 (lrprl.explain.explain_policy): measured, the re-explained
 relevance moves by at most 6.5e-10 (relative) between the native, COMPATIBLE and AVX2 paths (in
 float32 it moved by up to 1 %: a float32 policy's episodes diverge between kernels), so
 ``rtol=1e-7`` leaves a margin of 150."""
