@@ -26,7 +26,7 @@ install: $(STAMP)
 UV := $(VENV)/bin/uv
 FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(SYSPY) -m pip config get global.find-links 2>/dev/null))
 IMPORT = PYTHONDONTWRITEBYTECODE= $(PY) -c 'import importlib, sys; [importlib.import_module(m) for m in sys.argv[1:]]'
-WITH_TORCH := lrprl.sac lrprl.explain lrprl.faithfulness lrprl.attribution lrprl.render
+WITH_TORCH := lrprl.sac lrprl.explain.relevance lrprl.explain.faithfulness lrprl.explain.attribution lrprl.explain.render
 WITHOUT_TORCH := lrprl.apps.train lrprl.apps.explain lrprl.apps.faithfulness lrprl.apps.report \
 	lrprl.apps.video lrprl.apps.inspect lrprl.analysis.report lrprl.envs.entities \
 	submitit hydra_plugins.hydra_joblib_launcher.joblib_launcher \

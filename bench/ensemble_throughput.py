@@ -28,9 +28,9 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from lrprl.config import TrainConfig
 from lrprl.nets.builders import obs_keys
-from lrprl.run import config_hash, plain_config
+from lrprl.runs.config import TrainConfig
+from lrprl.runs.run import config_hash, plain_config
 from lrprl.sac import train
 from lrprl.sac.loop import Trainer
 from lrprl.sac.loss import batch_keys

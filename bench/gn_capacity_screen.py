@@ -31,7 +31,7 @@ import torch
 from lrprl.envs import env_kwargs, make_gym_env
 from lrprl.envs.entities import entity_graph
 from lrprl.envs.transforms import ToGraph
-from lrprl.explain import load_policy
+from lrprl.explain.relevance import load_policy
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 from lrprl.nets.symmetry import automorphisms
 

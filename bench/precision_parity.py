@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from lrprl.analysis import stats
-from lrprl.run import find_runs, read_result
+from lrprl.runs.run import find_runs, read_result
 
 
 def numbers(folder: str) -> dict[str, list[float]]:

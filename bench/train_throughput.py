@@ -25,9 +25,9 @@ from ensemble_throughput import members, rate
 from omegaconf import OmegaConf
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from lrprl.config import NetKind, TrainConfig
 from lrprl.nets.builders import obs_keys
-from lrprl.run import plain_config
+from lrprl.runs.config import NetKind, TrainConfig
+from lrprl.runs.run import plain_config
 from lrprl.sac import train
 from lrprl.sac.loop import Trainer
 

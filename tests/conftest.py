@@ -7,7 +7,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 ROBOTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
 sys.path.insert(0, ROBOTS_DIR)
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (ROBOTS_DIR, os.environ.get("PYTHONPATH")) if p)
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (lrprl.render), before MuJoCo is imported
+os.environ.setdefault(
+    "MUJOCO_GL", "egl"
+)  # headless rendering (lrprl.explain.render), before MuJoCo is imported
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import pytest  # noqa: E402

@@ -46,7 +46,7 @@ BIN = os.path.dirname(sys.executable)
 _FORKS = multiprocessing.get_context("forkserver")
 _FORKS.set_forkserver_preload(
     ["lrprl.apps.train", "lrprl.apps.explain", "lrprl.apps.faithfulness", "lrprl.apps.report",
-     "lrprl.apps.video", "lrprl.sac", "lrprl.explain", "lrprl.faithfulness", "lrprl.envs.factory",
+     "lrprl.apps.video", "lrprl.sac", "lrprl.explain.relevance", "lrprl.explain.faithfulness", "lrprl.envs.factory",
      "gymnasium_robotics", "hydra_plugins.hydra_joblib_launcher.joblib_launcher"]
 )  # fmt: skip
 _STARTED: list = []

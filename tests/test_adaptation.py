@@ -8,10 +8,10 @@ import torch
 from helpers import TINY, config, run_app, train_run
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from lrprl import checkpoint, run
 from lrprl.analysis import adaptation, adaptation_report
-from lrprl.explain import during_training
-from lrprl.mcap_log import read_log
+from lrprl.explain.relevance import during_training
+from lrprl.runs import checkpoint, run
+from lrprl.runs.mcap_log import read_log
 from lrprl.sac import train
 from lrprl.sac.member import _adapt_from
 

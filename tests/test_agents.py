@@ -1,4 +1,4 @@
-"""Agents trained elsewhere (lrprl.agents): Stable-Baselines3 model zips and PyTorch modules by
+"""Agents trained elsewhere (lrprl.explain.agents): Stable-Baselines3 model zips and PyTorch modules by
 import path, explained through SB3's own loader and checked against captum on SB3's own modules."""
 
 import sys
@@ -9,9 +9,9 @@ import pytest
 import torch
 from captum.attr import InputXGradient
 
-from lrprl.agents import check_agents, load_agent
 from lrprl.envs import make_env
-from lrprl.explain import explain
+from lrprl.explain.agents import check_agents, load_agent
+from lrprl.explain.relevance import explain
 from lrprl.lrp import LRP, Epsilon
 from lrprl.lrp.engine import explained_module
 
@@ -156,7 +156,7 @@ def test_wrong_agents_get_one_line(zips, tmp_path):
 
 
 def test_faithfulness_of_sb3_agents(zips, tmp_path):
-    from lrprl.faithfulness import faithfulness
+    from lrprl.explain.faithfulness import faithfulness
 
     summary = faithfulness(
         [], tmp_path / "f", episodes=2, methods=["lrp_epsilon", "gradient_x_input"], references=["zero"],
@@ -171,8 +171,8 @@ def test_an_sb3_agent_on_video(zips, tmp_path):
     """lrprl-video agent=model.zip robot=walker2d: one frame per step, the steps' relevance logged."""
     import imageio.v3 as iio
 
-    from lrprl.mcap_log import read_log
-    from lrprl.render import NoRenderer, render_episode
+    from lrprl.explain.render import NoRenderer, render_episode
+    from lrprl.runs.mcap_log import read_log
 
     try:
         info = render_episode(str(zips["sac"]), tmp_path / "video", "foot", 96, 128, robot="walker2d")

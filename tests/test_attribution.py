@@ -1,4 +1,4 @@
-"""Attribution methods side by side (lrprl.attribution) and the reference-aware LRP, with captum
+"""Attribution methods side by side (lrprl.explain.attribution) and the reference-aware LRP, with captum
 as the oracle: LRP-0 is captum's gradient × input, the reference-aware LRP is captum's DeepLIFT
 (rescale) and conserves μ(x) − μ(x̄); Shapley sampling is efficient; an input the policy never
 reads gets nothing from any method."""
@@ -11,8 +11,8 @@ from test_lrp import policy, states
 from torch import nn
 
 from lrprl.apps.schemas import Method
-from lrprl.attribution import METHODS, FlatPolicy, attribute, per_entity
 from lrprl.envs import entity_graph
+from lrprl.explain.attribution import METHODS, FlatPolicy, attribute, per_entity
 from lrprl.lrp import LRP, AlphaBeta, Epsilon
 
 pytestmark = pytest.mark.fast

@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from lrprl import checkpoint
+from lrprl.runs import checkpoint
 
 pytestmark = pytest.mark.fast
 

@@ -2,7 +2,7 @@
 ``lrprl-explain`` over them, without training, gives back their committed explanation
 (``<agents>_explained/relevance.json``) — what ``make explain-agents`` does on a fresh clone —
 on this CPU's matmul kernels and on MKL's other code paths (``MKL_CBWR``: what another x86-64
-CPU runs). Explanations are float64 (lrprl.explain.explain_policy): measured, the re-explained
+CPU runs). Explanations are float64 (lrprl.explain.relevance.explain_policy): measured, the re-explained
 relevance moves by at most 6.5e-10 (relative) between the native, COMPATIBLE and AVX2 paths (in
 float32 it moved by up to 1 %: a float32 policy's episodes diverge between kernels), so
 ``rtol=1e-7`` leaves a margin of 150."""
@@ -27,7 +27,7 @@ MLP = [e for e in EXPLAINED if e.name.startswith("mlp")]  # the ones a float32 r
 FORCED = """
 import sys
 from pathlib import Path
-from lrprl.explain import explain
+from lrprl.explain.relevance import explain
 for agents, out in zip(sys.argv[2::2], sys.argv[3::2]):
     explain([Path(agents)], Path(out), int(sys.argv[1]), log_to_runs=False)
 """
@@ -84,7 +84,7 @@ def _explain_here(agents: Path, episodes: int, out: Path) -> str:
     readings, in this process (the CLI itself: tests/test_explain.py)."""
     from lrprl.analysis.heatmap_reading import describe, describe_counts
     from lrprl.apps.schemas import explain_dir
-    from lrprl.explain import explain
+    from lrprl.explain.relevance import explain
 
     report = explain([agents], explain_dir(str(out), [str(agents)]), episodes, log_to_runs=False)
     lines = [f"heatmap: {line}" for line in describe(report["reading"], report["actions"])]

@@ -1,4 +1,4 @@
-"""What the agent's future depends on: the critic-based methods (lrprl.attribution.CRITIC_METHODS)."""
+"""What the agent's future depends on: the critic-based methods (lrprl.explain.attribution.CRITIC_METHODS)."""
 
 import pytest
 import test_lrp as lrp_test
@@ -6,8 +6,8 @@ import torch
 from tensordict import TensorDict
 from test_lrp import states
 
-from lrprl.attribution import StateValue, attribute, critic_advantage
 from lrprl.envs import entity_graph
+from lrprl.explain.attribution import StateValue, attribute, critic_advantage
 from lrprl.lrp import LRP, Epsilon
 from lrprl.nets.builders import GNPolicy, GNQValue, MLPPolicy, MLPQValue
 

@@ -9,9 +9,9 @@ import pytest
 import torch
 from helpers import config
 
-from lrprl.config import resolve_device
 from lrprl.nets.builders import obs_keys
-from lrprl.run import config_hash, plain_config
+from lrprl.runs.config import resolve_device
+from lrprl.runs.run import config_hash, plain_config
 from lrprl.sac.loop import Trainer
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member

@@ -9,15 +9,15 @@ import pytest
 import torch
 from helpers import ROBOTS, TINY, config, run_app, train_run
 
-from lrprl import run
-from lrprl.config import member_configs
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
-from lrprl.mcap_log import read_log
-from lrprl.resolvers import seed_starts, setting_packs
+from lrprl.runs import run
+from lrprl.runs.config import member_configs
+from lrprl.runs.mcap_log import read_log
+from lrprl.runs.resolvers import seed_starts, setting_packs
+from lrprl.runs.setting import Setting, all_settings
 from lrprl.sac import train
 from lrprl.sac.loss import StackedSACLoss
-from lrprl.setting import Setting, all_settings
 
 SHORT = ["env=walker2d", "budget.total_frames=500", "budget.eval_every=250", "budget.checkpoint_every=250"]
 BIN = os.path.dirname(sys.executable)

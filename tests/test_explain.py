@@ -7,9 +7,9 @@ import pytest
 import torch
 from helpers import config, run_app
 
-from lrprl import checkpoint
-from lrprl.explain import during_training, find_runs, load_critics, load_policy
-from lrprl.mcap_log import read_log
+from lrprl.explain.relevance import during_training, find_runs, load_critics, load_policy
+from lrprl.runs import checkpoint
+from lrprl.runs.mcap_log import read_log
 from lrprl.sac import train
 
 

@@ -1,4 +1,4 @@
-"""Test-time faithfulness (lrprl.faithfulness) on the committed trained FetchReachJoint agents:
+"""Test-time faithfulness (lrprl.explain.faithfulness) on the committed trained FetchReachJoint agents:
 paired episodes are the lone env's episodes, an entity the policy cannot read changes nothing,
 deletion curves and AOPC, the figure, and the command line with the report's section."""
 
@@ -13,8 +13,8 @@ from torch import nn
 
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
 from lrprl.envs import env_kwargs, make_env
-from lrprl.explain import load_policy
-from lrprl.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
+from lrprl.explain.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
+from lrprl.explain.relevance import load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = {net: ROOT / f"docs/results/fetch_reach_recipe/{net}/seed0" for net in ("gn", "mlp")}
@@ -187,7 +187,7 @@ def test_runs_with_critics_are_scored_by_the_critic_methods_too(tmp_path):
     attribution methods, scored alike; a run without them (the committed agents) does not."""
     from helpers import config, train_run
 
-    from lrprl.faithfulness import faithfulness
+    from lrprl.explain.faithfulness import faithfulness
 
     run = tmp_path / "fetch_reach/mlp/standard/seed0"
     train_run(config("env=fetch_reach", "net=mlp", "budget.total_frames=600"), run)

@@ -10,7 +10,7 @@ import sys
 import pytest
 from helpers import config, train_run
 
-from lrprl.mcap_log import McapWriter, read_log
+from lrprl.runs.mcap_log import McapWriter, read_log
 
 INSPECT = os.path.join(os.path.dirname(sys.executable), "lrprl-inspect")
 
@@ -73,7 +73,7 @@ def test_a_truncated_log_is_reported_and_recovered(run_log, tmp_path):
 def test_the_torchrl_logger_writes_hparams_and_refuses_what_it_cannot_store(tmp_path):
     import torch
 
-    from lrprl.mcap_logger import MCAPLogger
+    from lrprl.runs.mcap_logger import MCAPLogger
 
     with McapWriter(tmp_path / "log.mcap", {}) as writer:
         logger = MCAPLogger(writer)
@@ -92,7 +92,7 @@ def test_reading_logs_and_reporting_need_no_torch():
     """lrprl-inspect and lrprl-report start in well under a second: nothing they import pulls in
     torch or torchrl (~5 s of imports; the training loop's TorchRL logger lives apart)."""
     code = (
-        "import sys, lrprl.mcap_log, lrprl.apps.inspect, lrprl.analysis.report, lrprl.analysis.collect;"
+        "import sys, lrprl.runs.mcap_log, lrprl.apps.inspect, lrprl.analysis.report, lrprl.analysis.collect;"
         "print(sorted(m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

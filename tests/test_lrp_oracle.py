@@ -13,7 +13,7 @@ from test_lrp import assert_gradient_times_input, policy, randomised, states
 from torch import nn
 
 from lrprl.envs import entity_graph
-from lrprl.explain import load_policy
+from lrprl.explain.relevance import load_policy
 from lrprl.lrp import LRP, AlphaBeta, Epsilon, ZPlus
 from lrprl.nets.builders import GNPolicy
 

@@ -1,11 +1,11 @@
-"""lrprl.preemption: a signal held back until the loop can checkpoint, then handed on."""
+"""lrprl.runs.preemption: a signal held back until the loop can checkpoint, then handed on."""
 
 import os
 import signal
 
 import pytest
 
-from lrprl.preemption import Deferred
+from lrprl.runs.preemption import Deferred
 
 pytestmark = pytest.mark.fast
 

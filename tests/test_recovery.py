@@ -12,8 +12,8 @@ import pytest
 import torch
 from helpers import config, run_app, train_cli, train_run
 
-from lrprl import checkpoint, run
-from lrprl.mcap_log import McapWriter, read_log
+from lrprl.runs import checkpoint, run
+from lrprl.runs.mcap_log import McapWriter, read_log
 from lrprl.sac import train
 
 KILLS = [

@@ -8,11 +8,11 @@ import torch
 from helpers import config, run_app, train_run
 
 from lrprl.envs import entity_graph, env_kwargs, make_env, snapshot
-from lrprl.explain import EXPLAIN_SEED_OFFSET, load_policy
+from lrprl.explain.relevance import EXPLAIN_SEED_OFFSET, load_policy
+from lrprl.explain.render import COLORMAP, NoRenderer, Painter, colours_at, entity_geoms, rollout, step_values
 from lrprl.lrp import LRP, make_rule
 from lrprl.lrp.algorithm import algorithm1
-from lrprl.mcap_log import read_log
-from lrprl.render import COLORMAP, NoRenderer, Painter, colours_at, entity_geoms, rollout, step_values
+from lrprl.runs.mcap_log import read_log
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +114,7 @@ def test_a_bad_action_or_run_is_one_line(occluded_run, tmp_path):
 
 
 def test_walker2d_renders_too(tmp_path):
-    from lrprl.render import render_episode
+    from lrprl.explain.render import render_episode
 
     run_dir = tmp_path / "walker"
     train_run(config("env=walker2d", "net=gn", "budget.total_frames=200", "budget.eval_every=200"), run_dir)

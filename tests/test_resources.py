@@ -1,4 +1,4 @@
-"""lrprl.resources: the memory a job asks the scheduler for, from its runs' replay buffers —
+"""lrprl.runs.resources: the memory a job asks the scheduler for, from its runs' replay buffers —
 checked against the bytes a real run's replay buffer takes once it holds its first batch."""
 
 import pytest
@@ -6,8 +6,8 @@ import torch
 from helpers import config
 
 from lrprl.nets.builders import obs_keys
-from lrprl.resources import GIB, job_mem_gb, row_bytes
-from lrprl.run import config_hash, plain_config
+from lrprl.runs.resources import GIB, job_mem_gb, row_bytes
+from lrprl.runs.run import config_hash, plain_config
 from lrprl.sac.loss import batch_keys
 from lrprl.sac.member import open_member
 

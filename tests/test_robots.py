@@ -9,8 +9,8 @@ from helpers import CRAWLER, config
 
 from lrprl.analysis.report import report
 from lrprl.envs import ROBOTS, entity_graph
-from lrprl.explain import explain
-from lrprl.run import plain_config, run_path_of
+from lrprl.explain.relevance import explain
+from lrprl.runs.run import plain_config, run_path_of
 from lrprl.sac import train
 
 NEW = [r for r in ROBOTS if r not in ("walker2d", "fetch_reach")] + [CRAWLER]
@@ -23,7 +23,7 @@ def test_a_robot_trains_explains_occludes_blocks_and_reports(robot, tmp_path):
     sweep = tmp_path / "sweep"
     settings = ["standard", f"occlude:{occluded}", f"block:{blocked}"]
     env = ["env=gym", f"env.name={robot}"] if robot == CRAWLER else [f"env={robot}"]  # conf/env/<robot>.yaml
-    # as a sweep packs them (lrprl.resolvers.setting_packs): standard and the blocking together,
+    # as a sweep packs them (lrprl.runs.resolvers.setting_packs): standard and the blocking together,
     # the occlusion (another graph) alone
     for pack in (settings[::2], settings[1:2]):
         dirs = {}

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from lrprl import run
 from lrprl.analysis.collect import collect
 from lrprl.analysis.report import faithfulness, summarise
+from lrprl.runs import run
 
 pytestmark = pytest.mark.fast
 
@@ -176,7 +176,7 @@ def test_out_of_range_values_are_refused(key, value, message):
     from hydra import compose, initialize_config_dir
 
     from lrprl.apps.train import CONF_DIR
-    from lrprl.config import check_train
+    from lrprl.runs.config import check_train
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         good = run.plain_config(compose("train", overrides=["budget=smoke"]))
@@ -213,7 +213,7 @@ def test_the_layout_has_one_owner_that_the_configs_and_the_trainer_use(tmp_path)
     from hydra import compose, initialize_config_dir
 
     from lrprl.apps.train import CONF_DIR
-    from lrprl.config import member_configs
+    from lrprl.runs.config import member_configs
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=["setting=block:wrist_roll", "seed=4"], return_hydra_config=True)

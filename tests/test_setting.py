@@ -5,7 +5,7 @@ from helpers import ROBOTS
 
 from lrprl.envs import ROBOTS as REGISTRY
 from lrprl.envs import entity_graph
-from lrprl.setting import KINDS, STANDARD, Setting, all_settings, of_config
+from lrprl.runs.setting import KINDS, STANDARD, Setting, all_settings, of_config
 
 pytestmark = pytest.mark.fast
 
@@ -85,7 +85,7 @@ def test_evaluation_sweeps_generate_every_setting_of_their_robot(experiment, rob
     from hydra import compose, initialize_config_dir
 
     from lrprl.apps.train import CONF_DIR
-    from lrprl.sweep import job_overrides
+    from lrprl.runs.sweep import job_overrides
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"+experiment={experiment}"], return_hydra_config=True)
@@ -104,7 +104,7 @@ def test_every_locomotion_robot_has_an_explanation_experiment(robot):
     from hydra import compose, initialize_config_dir
 
     from lrprl.apps.train import CONF_DIR
-    from lrprl.sweep import job_overrides
+    from lrprl.runs.sweep import job_overrides
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"+experiment={robot}_explanation"], return_hydra_config=True)

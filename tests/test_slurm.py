@@ -273,8 +273,8 @@ def test_a_sweep_with_an_ensemble_job_and_a_cancelled_one_reports_it_and_a_relau
     ensemble = {r["host"]["slurm_job"] for d, r in runs.items() if "occlude" in str(d)}
     assert len(jobs) == 3 and len(ensemble) == 1  # 2 lone jobs (seed 0's relaunched) + 1 job of two runs
     assert all(r["host"]["torch_threads"] == 1 for r in runs.values())  # cpus_per_task
-    # memory per job follows its runs' replay buffers (lrprl.resources.job_mem_gb)
-    from lrprl.resources import job_mem_gb
+    # memory per job follows its runs' replay buffers (lrprl.runs.resources.job_mem_gb)
+    from lrprl.runs.resources import job_mem_gb
 
     config = next(iter(runs.values()))["config"]
     lone_gb, pair_gb = job_mem_gb(config), job_mem_gb(config | {"ensemble": {"size": 2, "settings": []}})
@@ -320,7 +320,7 @@ def test_preempted_requeued_and_timed_out_jobs_resume_bit_for_bit(cluster, refs,
     for folder in (sweep, timed):
         out = "".join(p.read_text() for p in folder.glob(".submitit/*/*_log.out"))
         assert "Caught signal SIGUSR2" in out and "Requeued job" in out, out[-3000:]
-    from lrprl.mcap_log import read_log
+    from lrprl.runs.mcap_log import read_log
 
     for d in interrupted.values():
         assert read_log(d / "run.mcap").topic("/resume"), d  # each resumed from a checkpoint

@@ -13,9 +13,9 @@ from hydra import compose, initialize_config_dir
 
 from lrprl.analysis.report import report
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import check_job, member_configs
-from lrprl.run import config_hash, plain_config
-from lrprl.sweep import job_overrides
+from lrprl.runs.config import check_job, member_configs
+from lrprl.runs.run import config_hash, plain_config
+from lrprl.runs.sweep import job_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs/results/fetch_reach_laptop")  # relative: the report records its inputs' paths

@@ -7,7 +7,7 @@ import os
 import pytest
 from helpers import TINY, run_app
 
-from lrprl.mcap_log import read_log
+from lrprl.runs.mcap_log import read_log
 
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach"]
 

@@ -8,8 +8,8 @@ import pytest
 import torch
 from helpers import TINY, config, train_cli, train_run
 
-from lrprl import checkpoint
-from lrprl.mcap_log import read_log
+from lrprl.runs import checkpoint
+from lrprl.runs.mcap_log import read_log
 from lrprl.sac import train
 
 
@@ -179,7 +179,7 @@ def test_a_relaunch_of_a_done_run_answers_without_loading_torch(tmp_path):
 
 
 def test_a_run_directory_never_mixes_two_configs(tmp_path):
-    from lrprl.run import RunDirConflict
+    from lrprl.runs.run import RunDirConflict
 
     train_run(config("env=fetch_reach", "net=mlp"), tmp_path / "seed0")
     with pytest.raises(RunDirConflict, match="different config"):
@@ -204,8 +204,8 @@ def test_a_checkpoint_of_lrprl_0_1_is_a_clear_error_not_a_wrong_resume(tmp_path)
         torch.save(old, folder / "state.pt")  # the 0.1 layout: SACLoss's state_dict under "loss"
     with pytest.raises(checkpoint.CheckpointError, match="written by lrprl 0.1"):
         train_run(cfg, tmp_path)
-    from lrprl.explain import load_policy
-    from lrprl.run import plain_config
+    from lrprl.explain.relevance import load_policy
+    from lrprl.runs.run import plain_config
 
     (tmp_path / "result.json").write_text(json.dumps({"status": "done", "config": plain_config(cfg)}))
     actor, _, _ = load_policy(tmp_path)  # a 0.1 run can still be explained (and rendered)

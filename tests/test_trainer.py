@@ -8,7 +8,7 @@ from helpers import config, sequential_rollouts
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.nets.builders import obs_keys
-from lrprl.run import config_hash, plain_config
+from lrprl.runs.run import config_hash, plain_config
 from lrprl.sac.loop import Trainer
 from lrprl.sac.member import open_member
 from lrprl.sac.member_state import export_policy

@@ -94,7 +94,7 @@ def _method(runs: list[dict], key: str, drops: np.ndarray, change: np.ndarray) -
 
 
 def summarise(per_run: list[dict]) -> dict:
-    """The metrics of :func:`lrprl.faithfulness.agent_faithfulness`'s measurements, per agent and
+    """The metrics of :func:`lrprl.explain.faithfulness.agent_faithfulness`'s measurements, per agent and
     pooled over the agents (seeds)."""
     first = per_run[0]
     entities = first["entities"]

@@ -9,12 +9,12 @@ from pathlib import Path
 
 def register() -> None:
     """Register the apps' schemas (``train_schema``, ``explain_schema``, ``faithfulness_schema``,
-    ``report_schema``, ``video_schema``) and the ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.resolvers`)."""
+    ``report_schema``, ``video_schema``) and the ``${lrprl.*}`` resolvers ``conf/`` uses (:mod:`lrprl.runs.resolvers`)."""
     from hydra.core.config_store import ConfigStore
 
     from lrprl.apps.schemas import ExplainConfig, FaithfulnessConfig, ReportConfig, VideoConfig
-    from lrprl.config import TrainConfig
-    from lrprl.resolvers import register_resolvers
+    from lrprl.runs.config import TrainConfig
+    from lrprl.runs.resolvers import register_resolvers
 
     if not os.environ.get("LRPRL_VERBOSE"):  # PyOpenGL's "No OpenGL_accelerate module loaded"
         import logging

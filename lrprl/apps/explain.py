@@ -5,12 +5,12 @@ from __future__ import annotations
 import hydra
 from omegaconf import OmegaConf
 
-from lrprl.agents import check_agents
 from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import ExplainConfig, explain_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import check_keys
-from lrprl.run import check_explainable, plain_config
+from lrprl.explain.agents import check_agents
+from lrprl.runs.config import check_keys
+from lrprl.runs.run import check_explainable, plain_config
 
 register()
 
@@ -30,9 +30,9 @@ def main(cfg) -> None:
     import torch
 
     from lrprl.analysis.heatmap_reading import describe, describe_counts
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.explain import explain, importance_over_training
+    from lrprl.explain.relevance import explain, importance_over_training
     from lrprl.lrp import make_rule
+    from lrprl.runs.checkpoint import CheckpointError
 
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)

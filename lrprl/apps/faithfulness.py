@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import hydra
 
-from lrprl.agents import check_agents
 from lrprl.apps import check_output_dir, one_line_errors, register
 from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.config import check_keys
-from lrprl.run import check_explainable, plain_config
+from lrprl.explain.agents import check_agents
+from lrprl.runs.config import check_keys
+from lrprl.runs.run import check_explainable, plain_config
 
 register()
 
@@ -33,8 +33,8 @@ def main(cfg) -> None:
             check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.faithfulness import faithfulness
+    from lrprl.explain.faithfulness import faithfulness
+    from lrprl.runs.checkpoint import CheckpointError
 
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)

@@ -16,7 +16,7 @@ import os
 import sys
 from collections import Counter
 
-from lrprl.mcap_log import read_log, write_log
+from lrprl.runs.mcap_log import read_log, write_log
 
 
 def summary(path: str) -> str:

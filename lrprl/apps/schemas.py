@@ -1,20 +1,20 @@
 """The schemas of the analysis apps (``lrprl-explain``, ``lrprl-faithfulness``, ``lrprl-report``,
 ``lrprl-video``), mirrored by ``conf/explain.yaml``, ``conf/faithfulness.yaml``, ``conf/report.yaml``
 and ``conf/video.yaml``; the training
-schema is :mod:`lrprl.config`'s."""
+schema is :mod:`lrprl.runs.config`'s."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
 
-from lrprl.config import RuleConfig, SeedAt, Sign
+from lrprl.runs.config import RuleConfig, SeedAt, Sign
 
 
 @dataclass
 class ExplainConfig:
     runs: list[str] = field(default_factory=list)  # run directories and/or sweep directories
-    # agents trained elsewhere (lrprl.agents): Stable-Baselines3 model .zip files and/or PyTorch
+    # agents trained elsewhere (lrprl.explain.agents): Stable-Baselines3 model .zip files and/or PyTorch
     # modules as package.module:factory, on the robot `robot`
     agents: list[str] = field(default_factory=list)
     robot: str | None = None  # the robot of `agents` (a registry name or gymnasium id)
@@ -29,7 +29,7 @@ class ExplainConfig:
 
 
 class Method(Enum):
-    """The attribution methods of :mod:`lrprl.attribution` (its ``METHODS``, in that order)."""
+    """The attribution methods of :mod:`lrprl.explain.attribution` (its ``METHODS``, in that order)."""
 
     lrp_epsilon = "lrp_epsilon"
     lrp_alphabeta = "lrp_alphabeta"

@@ -32,9 +32,9 @@ def threads_per_job(hydra_cfg) -> int:
 def main(cfg) -> float:
     hydra_cfg = HydraConfig.get()
     multirun = hydra_cfg.mode.name == "MULTIRUN"
-    # (the config was checked before Hydra wrote anything: lrprl.sweep.ValidateLaunch)
-    from lrprl.config import member_configs
-    from lrprl.run import RunDirConflict, RunLocked, done_results, plain_config
+    # (the config was checked before Hydra wrote anything: lrprl.runs.sweep.ValidateLaunch)
+    from lrprl.runs.config import member_configs
+    from lrprl.runs.run import RunDirConflict, RunLocked, done_results, plain_config
 
     with one_line_errors("lrprl-train", (ValueError, RunDirConflict), reraise=multirun):
         config = plain_config(cfg)
@@ -42,8 +42,8 @@ def main(cfg) -> float:
     if results is None:  # something to train
         import torch
 
-        from lrprl.checkpoint import CheckpointError
-        from lrprl.explain import during_training
+        from lrprl.explain.relevance import during_training
+        from lrprl.runs.checkpoint import CheckpointError
         from lrprl.sac import train_job
 
         if not cfg.torch_threads and multirun and threads_per_job(hydra_cfg):

@@ -1,5 +1,5 @@
 """``lrprl-video``: one episode of a trained run rendered with each entity coloured by its LRP
-relevance, and relevance over time. See conf/video.yaml and lrprl/render.py."""
+relevance, and relevance over time. See conf/video.yaml and lrprl/explain/render.py."""
 
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ from pathlib import Path  # noqa: E402
 import hydra  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from lrprl.agents import check_agents  # noqa: E402
 from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
 from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
-from lrprl.config import check_keys  # noqa: E402
-from lrprl.run import plain_config, policy_problem, read_result  # noqa: E402
+from lrprl.explain.agents import check_agents  # noqa: E402
+from lrprl.runs.config import check_keys  # noqa: E402
+from lrprl.runs.run import plain_config, policy_problem, read_result  # noqa: E402
 
 register()
 
@@ -45,9 +45,9 @@ def main(cfg) -> None:
         if cfg.gif_every < 1 or (cfg.gif_steps is not None and cfg.gif_steps < 1):
             raise ValueError(f"gif_steps={cfg.gif_steps}, gif_every={cfg.gif_every}: both must be at least 1")
         out = check_output_dir(cfg.out or default_out, "out")
-    from lrprl.checkpoint import CheckpointError
+    from lrprl.explain.render import NoRenderer, render_episode
     from lrprl.lrp import make_rule
-    from lrprl.render import NoRenderer, render_episode
+    from lrprl.runs.checkpoint import CheckpointError
 
     with one_line_errors("lrprl-video", (ValueError, FileNotFoundError, CheckpointError, NoRenderer)):
         rule = OmegaConf.to_container(cfg.rule, enum_to_str=True)

@@ -1,6 +1,6 @@
 # lrprl-faithfulness: is the explanation true to the agent? Test-time perturbation of trained
 # agents, attribution methods side by side, deletion curves. Schema: lrprl/apps/schemas.py
-# (FaithfulnessConfig); the method: lrprl/faithfulness.py.
+# (FaithfulnessConfig); the method: lrprl/explain/faithfulness.py.
 #   lrprl-faithfulness runs=[docs/results/fetch_reach_recipe/gn]
 #   lrprl-faithfulness runs=[multirun/x] references=[mean] methods=[lrp_epsilon,integrated_gradients]
 defaults:

@@ -1,4 +1,4 @@
-# lrprl-train: SAC runs (one, an ensemble or a pack). Schema: lrprl/config.py (TrainConfig); bad overrides fail before training.
+# lrprl-train: SAC runs (one, an ensemble or a pack). Schema: lrprl/runs/config.py (TrainConfig); bad overrides fail before training.
 defaults:
   - train_schema
   - env: fetch_reach
@@ -25,4 +25,4 @@ hydra:
     chdir: false
   callbacks:
     validate_launch:   # a run's or every sweep job's config and directories checked before anything is written
-      _target_: lrprl.sweep.ValidateLaunch
+      _target_: lrprl.runs.sweep.ValidateLaunch

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 from lrprl.envs.entities import EntityGraph, entity_graph
 from lrprl.envs.robots import robot_spec
-from lrprl.setting import BLOCK_MODES, of_config
+from lrprl.runs.setting import BLOCK_MODES, of_config
 
 OBS_KINDS = ("flat", "graph")
 

@@ -61,7 +61,7 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
     The actor computes in its own dtype: ``actor.double()`` makes the rollout float64 arithmetic
     (the env's observations and actions stay float32), so that another CPU's kernels — another
     summation order in the matmuls, or another batch — change the actions by ~1e-16 instead of
-    ~1e-7 and the episode, which a policy amplifies step by step, stays the same (lrprl.explain)."""
+    ~1e-7 and the episode, which a policy amplifies step by step, stays the same (lrprl.explain.relevance)."""
     from lrprl.envs.factory import batch_envs, make_gym_env
 
     # the gymnasium envs alone (make_env would wrap each in TorchRL; the batched env steps them)

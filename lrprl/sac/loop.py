@@ -9,7 +9,7 @@
         evaluate  every ``eval_every`` frames and at the end: every member's deterministic
                   episodes in one batched env (:class:`BatchedEvaluation`)
         checkpoint every ``checkpoint_every`` frames and at the end (:meth:`Member.save`),
-                  and at once when the scheduler warns of a preemption (:mod:`lrprl.preemption`)
+                  and at once when the scheduler warns of a preemption (:mod:`lrprl.runs.preemption`)
 
 A member whose loss is not finite is recorded ``diverged`` and leaves the stack; the others go
 on as they would have. Done runs are not retrained; members resumed at different frames train
@@ -29,11 +29,11 @@ from tensordict import TensorDict
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
-from lrprl import run
-from lrprl.config import check_runs, check_train, member_configs, resolve_device
 from lrprl.nets.builders import critic_kind
 from lrprl.nets.builders import obs_keys as obs_keys_of
-from lrprl.preemption import Deferred
+from lrprl.runs import run
+from lrprl.runs.config import check_runs, check_train, member_configs, resolve_device
+from lrprl.runs.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.evaluation import BatchedEvaluation
 from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
@@ -46,14 +46,14 @@ class DivergedError(FloatingPointError):
 
 
 class Preempted(Exception):
-    """A scheduler's signal arrived (:mod:`lrprl.preemption`); every member is checkpointed and
+    """A scheduler's signal arrived (:mod:`lrprl.runs.preemption`); every member is checkpointed and
     recorded with the signal's status."""
 
 
 def train_job(cfg, job_dir, on_eval_of=lambda config: []) -> dict:
     """What ``lrprl-train`` runs for one Hydra job: every run the job's config names
-    (:func:`lrprl.config.member_configs`: ``ensemble.size`` seeds × ``ensemble.settings``) in its
-    directory (:func:`lrprl.run.member_dirs`): ``{run directory: result}``."""
+    (:func:`lrprl.runs.config.member_configs`: ``ensemble.size`` seeds × ``ensemble.settings``) in its
+    directory (:func:`lrprl.runs.run.member_dirs`): ``{run directory: result}``."""
     config = run.plain_config(cfg)
     dirs = run.member_dirs(Path(job_dir), config, member_configs(config))
     results = train(config, dirs, on_eval_of)
@@ -105,7 +105,7 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
 
 
 def _claim(run_dirs: dict, configs: dict, held: ExitStack) -> tuple[dict, list]:
-    """Lock every run directory (one trainer each, :func:`lrprl.run.lock`) and sort the runs into
+    """Lock every run directory (one trainer each, :func:`lrprl.runs.run.lock`) and sort the runs into
     the done (``{key: result}``) and those to train (``[(key, config, hash, dir)]``)."""
     results, todo = {}, []
     for key, run_dir in run_dirs.items():

@@ -16,12 +16,12 @@ from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 
-from lrprl import checkpoint, run
 from lrprl.envs import env_kwargs, make_env
-from lrprl.mcap_log import McapWriter
-from lrprl.mcap_logger import MCAPLogger
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import build_qvalue, net_options
+from lrprl.runs import checkpoint, run
+from lrprl.runs.mcap_log import McapWriter
+from lrprl.runs.mcap_logger import MCAPLogger
 from lrprl.sac.member_state import critic_state
 from lrprl.sac.record import Progress, new_result, open_log, write_result
 
@@ -118,7 +118,7 @@ class Member:
 
     def save(self, state: dict) -> None:
         """Checkpoint: ``state`` (the member's slice of the stacked state, its env and carried
-        step) with its actor, generator and counters (:mod:`lrprl.checkpoint`)."""
+        step) with its actor, generator and counters (:mod:`lrprl.runs.checkpoint`)."""
         self.writer.flush()  # everything logged so far survives with the checkpoint
         state = state | {
             "format": FORMAT,
@@ -130,9 +130,9 @@ class Member:
         checkpoint.save(self.run_dir / run.CHECKPOINTS, self.progress.frames, state, self.buffer, self.chash)
 
     def save_policy(self, sac: dict) -> None:
-        """``actor.pt``: the final policy's weights alone (``lrprl.explain.load_policy`` reads it
+        """``actor.pt``: the final policy's weights alone (``lrprl.explain.relevance.load_policy`` reads it
         where there are no checkpoints, e.g. a committed study), and ``critic.pt``: the twin
-        critics' (``lrprl.explain.load_critics``), from the member's ``sac`` slice of the stack."""
+        critics' (``lrprl.explain.relevance.load_critics``), from the member's ``sac`` slice of the stack."""
         for name, state in ((run.POLICY, self.actor.state_dict()), (run.CRITIC, critic_state(sac))):
             tmp = self.run_dir / (name + ".tmp")
             torch.save(state, tmp)

@@ -1,5 +1,5 @@
 """What a run records of itself: its counters, ``result.json`` and the MCAP log it appends to
-(the files are :mod:`lrprl.run`'s contract)."""
+(the files are :mod:`lrprl.runs.run`'s contract)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from lrprl import run
 from lrprl.envs import entity_graph
-from lrprl.mcap_log import McapWriter, rewrite_log
+from lrprl.runs import run
+from lrprl.runs.mcap_log import McapWriter, rewrite_log
 
 
 @dataclass

@@ -16,7 +16,7 @@ curve)
 import json, sys
 from pathlib import Path
 
-from lrprl.mcap_log import read_log
+from lrprl.runs.mcap_log import read_log
 from lrprl.analysis.figures import learning_curves_figure
 
 dst, sweeps = Path(sys.argv[1]), sys.argv[2:]

@@ -6,7 +6,7 @@ defaults:
 partition: null          # your partition (null: the cluster's default)
 timeout_min: 720         # --time; a job that reaches it is requeued and resumes (max_num_timeout)
 cpus_per_task: 2         # --cpus-per-task, and the job's torch threads
-mem_gb: ${lrprl.job_mem_gb:2.0,0.25}   # --mem: 2 GiB + per run 0.25 GiB + its replay buffer (lrprl/resources.py)
+mem_gb: ${lrprl.job_mem_gb:2.0,0.25}   # --mem: 2 GiB + per run 0.25 GiB + its replay buffer (lrprl/runs/resources.py)
 gpus_per_node: 0         # >0 with device=auto puts the networks on CUDA
 tasks_per_node: 1
 nodes: 1

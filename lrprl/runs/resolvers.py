@@ -4,8 +4,8 @@ interpolates."""
 
 from __future__ import annotations
 
-from lrprl.run import run_path_of
-from lrprl.setting import all_settings as settings_of
+from lrprl.runs.run import run_path_of
+from lrprl.runs.setting import all_settings as settings_of
 
 
 def _plain(value):
@@ -15,7 +15,7 @@ def _plain(value):
 
 def run_dir(layout: str = "", *, _root_) -> str:
     """``${lrprl.run_dir:}``: the job's run directory inside ``runs/`` or a sweep,
-    :func:`lrprl.run.run_path_of` of the config being composed; ``${lrprl.run_dir:adaptation}``
+    :func:`lrprl.runs.run.run_path_of` of the config being composed; ``${lrprl.run_dir:adaptation}``
     puts ``adapted/`` or ``scratch/`` first (by ``init_from``)."""
     from omegaconf import OmegaConf
 
@@ -45,7 +45,7 @@ def setting_packs(env: str, net: str = "mlp") -> str:
     """Every setting of ``env``'s robot (as :func:`all_settings`) in packs that one ensemble can
     stack, for a sweeper over ``ensemble.settings``: ``[standard,block:…],[occlude:…],…``."""
     from lrprl.envs.entities import entity_graph
-    from lrprl.setting import packs
+    from lrprl.runs.setting import packs
 
     return ",".join("[" + ",".join(map(str, pack)) + "]" for pack in packs(entity_graph(env), _plain(net)))
 
@@ -63,10 +63,10 @@ def seed_starts(n_seeds: int, size: int) -> str:
 
 def job_mem_gb(base_gb: float = 2.0, per_run_gb: float = 0.25, *, _root_) -> int:
     """``${lrprl.job_mem_gb:}``: the memory a scheduler should give the job being composed
-    (:func:`lrprl.resources.job_mem_gb`: its runs' replay buffers, measured, and a base)."""
+    (:func:`lrprl.runs.resources.job_mem_gb`: its runs' replay buffers, measured, and a base)."""
     from omegaconf import OmegaConf
 
-    from lrprl.resources import job_mem_gb as mem
+    from lrprl.runs.resources import job_mem_gb as mem
 
     keys = ("env", "net", "sac", "ensemble")
     config = {k: OmegaConf.to_container(_root_[k], resolve=True, enum_to_str=True) for k in keys}

@@ -1,4 +1,4 @@
-"""The files of a rendered episode (:mod:`lrprl.render`): the annotated video (MP4 and GIF), the
+"""The files of a rendered episode (:mod:`lrprl.explain.render`): the annotated video (MP4 and GIF), the
 relevance timeline figure and its MCAP log."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from lrprl.analysis.figures import plt, save
-from lrprl.mcap_log import McapWriter
+from lrprl.runs.mcap_log import McapWriter
 
 STEP_TOPIC = "/relevance/step"
 BAR = 18  # the colour bar's width in pixels

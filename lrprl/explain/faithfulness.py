@@ -22,7 +22,7 @@ deleted). For one agent and its own unperturbed episodes — the states its expl
 The statistics of these measurements — how well each method's importance predicts them —
 are :mod:`lrprl.analysis.faithfulness_report`'s.
 
-Each method's importance comes from :mod:`lrprl.attribution` on the same states, scored two
+Each method's importance comes from :mod:`lrprl.explain.attribution` on the same states, scored two
 ways: ``signed`` (the paper's ``|mean_i mean_t R_ic|``, :func:`lrprl.lrp.entity_importance`)
 and ``magnitude`` (``mean_t mean_i |R_ic|``: contributions of either sign cannot cancel, which
 matters for the reference methods, whose contributions change sign around a mean reference).
@@ -38,10 +38,10 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.analysis.stats import mean_ci
-from lrprl.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
 from lrprl.envs import env_kwargs
 from lrprl.envs.entities import EntityGraph
 from lrprl.envs.factory import batch_envs, make_gym_env
+from lrprl.explain.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
 from lrprl.lrp.algorithm import entity_importance
 
 REFERENCES = ("zero", "mean")
@@ -160,7 +160,7 @@ def agent_faithfulness(
     critics=None,
 ) -> dict:
     """Everything above for one agent (its actor in float64): a JSON-ready dict. With the agent's
-    twin ``critics`` (float64 too) the critic-based methods (:data:`~lrprl.attribution.CRITIC_METHODS`)
+    twin ``critics`` (float64 too) the critic-based methods (:data:`~lrprl.explain.attribution.CRITIC_METHODS`)
     are scored beside ``methods``."""
     methods = list(methods) + (list(CRITIC_METHODS) if critics is not None else [])
     episodes_ = PairedEpisodes(actor, config, pool)
@@ -278,9 +278,9 @@ def faithfulness(
     robot: str | None = None,
 ) -> dict:
     """Every done run under ``runs`` and every agent of ``agents`` trained elsewhere on ``robot``
-    (:mod:`lrprl.agents`), each in float64: ``faithfulness.json`` (the summary and each agent's
+    (:mod:`lrprl.explain.agents`), each in float64: ``faithfulness.json`` (the summary and each agent's
     own results), ``faithfulness.md`` (the report section) and the figures in ``out``."""
-    from lrprl.explain import described, policies
+    from lrprl.explain.relevance import described, policies
 
     per_run, skipped = [], []
     found = list(policies(runs, agents, robot, skipped))
@@ -304,8 +304,8 @@ def faithfulness(
 def _critics_of_all(found) -> list:
     """Each policy's twin critics in float64 where *every* run kept them (``critic.pt`` or a
     checkpoint), so that all agents are scored by the same methods; else ``None`` for each."""
-    from lrprl.checkpoint import CheckpointError
-    from lrprl.explain import load_critics
+    from lrprl.explain.relevance import load_critics
+    from lrprl.runs.checkpoint import CheckpointError
 
     critics = []
     for source, _, _, _, about in found:

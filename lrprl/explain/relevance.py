@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lrprl import checkpoint
 from lrprl.analysis.figures import (
     heatmap_figure,
     importance_figure,
@@ -33,9 +32,10 @@ from lrprl.lrp.algorithm import (
     rollout_states,
     scores,
 )
-from lrprl.mcap_log import read_log, rewrite_log
 from lrprl.nets.builders import build_actor, build_qvalue, net_options
-from lrprl.run import (
+from lrprl.runs import checkpoint
+from lrprl.runs.mcap_log import read_log, rewrite_log
+from lrprl.runs.run import (
     CHECKPOINTS,
     CRITIC,
     LOG,
@@ -128,10 +128,10 @@ def load_critics(run_dir: Path, device="cpu"):
 
 def policies(runs, agents=(), robot: str | None = None, skipped: list | None = None):
     """The policies to analyse: every done run's under ``runs`` (:func:`load_policy`), then every
-    agent of ``agents`` trained elsewhere on ``robot`` (:func:`lrprl.agents.load_agent`), as
+    agent of ``agents`` trained elsewhere on ``robot`` (:func:`lrprl.explain.agents.load_agent`), as
     ``(source, actor, config, frames, about)``; one that cannot load goes to ``skipped`` with
     the reason (the others go on). ``about`` is ``{}`` for a run, what the agent is for an agent."""
-    from lrprl.agents import load_agent
+    from lrprl.explain.agents import load_agent
 
     skipped = [] if skipped is None else skipped
     for run_dir in done_runs(runs, skipped) if runs else ():
@@ -212,7 +212,7 @@ def explain(
     env: str | None = None,
 ) -> dict:
     """Explain every run found under ``runs`` and every agent of ``agents`` (trained elsewhere,
-    on the robot ``env``: :mod:`lrprl.agents`); write relevance.json/.npz and the figures in ``out``."""
+    on the robot ``env``: :mod:`lrprl.explain.agents`); write relevance.json/.npz and the figures in ``out``."""
     rule = rule or make_rule("epsilon")
     matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents, env)
     out = Path(out)

@@ -1,7 +1,7 @@
 """Agents trained elsewhere, explained like lrprl's own: a Stable-Baselines3 model zip, or a PyTorch
 module named by import path, on a robot of the registry.
 
-``load_agent(spec, env)`` returns ``(actor, config)`` as :func:`lrprl.explain.load_policy` does for
+``load_agent(spec, env)`` returns ``(actor, config)`` as :func:`lrprl.explain.relevance.load_policy` does for
 a run: ``actor`` a TorchRL ``TensorDictSequential`` that reads ``observation`` (the robot's flat
 observation, its layout from the registry: ``lrprl.envs.entities``), writes the explained mean
 ``loc`` and the deterministic ``action``; ``config`` the run config of a standard setting on
@@ -67,10 +67,10 @@ def load_agent(spec: str, env: str, include_rootx: bool = False):
     from omegaconf import OmegaConf
     from tensordict.nn import TensorDictModule, TensorDictSequential
 
-    from lrprl.config import TrainConfig
     from lrprl.envs.entities import entity_graph
     from lrprl.envs.robots import robot_spec
-    from lrprl.run import plain_config
+    from lrprl.runs.config import TrainConfig
+    from lrprl.runs.run import plain_config
 
     check_spec(spec)
     graph = entity_graph(robot_spec(env).name, include_rootx)

@@ -1,5 +1,5 @@
-"""TorchRL's ``Logger`` interface over an MCAP run log (:class:`lrprl.mcap_log.McapWriter`), for
-the training loop; apart from :mod:`lrprl.mcap_log` so that reading a log needs no torch."""
+"""TorchRL's ``Logger`` interface over an MCAP run log (:class:`lrprl.runs.mcap_log.McapWriter`), for
+the training loop; apart from :mod:`lrprl.runs.mcap_log` so that reading a log needs no torch."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from collections import defaultdict
 
 from torchrl.record.loggers import Logger
 
-from lrprl.mcap_log import McapWriter, _plain
+from lrprl.runs.mcap_log import McapWriter, _plain
 
 
 class MCAPLogger(Logger):

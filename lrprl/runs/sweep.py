@@ -4,13 +4,13 @@
 A multirun: Hydra composes a job's config only when the launcher reaches it, so a misspelt
 entity in the last of 420 jobs would surface hours in. :class:`ValidateLaunch` expands the sweep
 the way the basic sweeper does, composes each distinct job config (seeds dropped: they cannot
-make a name invalid) and checks it (:func:`lrprl.config.check_job`), and checks that a SLURM
+make a name invalid) and checks it (:func:`lrprl.runs.config.check_job`), and checks that a SLURM
 launcher has a cluster to submit to; any error stops the multirun (exit status 1) with every
 message before a job is launched or a file written.
 
 A single run: before Hydra creates the run directory and writes its ``.hydra/`` there, the
 directory must be creatable and every run of the job must be free of another config's result or
-checkpoints (:func:`lrprl.run.check`), so a refused relaunch leaves the run it refused untouched.
+checkpoints (:func:`lrprl.runs.run.check`), so a refused relaunch leaves the run it refused untouched.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def job_config(config) -> dict:
     """The job's own config (Hydra's node dropped) as plain data."""
     from omegaconf import open_dict
 
-    from lrprl.run import plain_config
+    from lrprl.runs.run import plain_config
 
     job = copy.deepcopy(config)
     with open_dict(job):
@@ -72,8 +72,8 @@ def job_config(config) -> dict:
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
         from lrprl.apps import check_output_dir
-        from lrprl.config import check_device, check_job
-        from lrprl.run import RunDirConflict, check, config_hash, member_dirs
+        from lrprl.runs.config import check_device, check_job
+        from lrprl.runs.run import RunDirConflict, check, config_hash, member_dirs
 
         try:
             job_dir = check_output_dir(config.hydra.run.dir, "hydra.run.dir")
@@ -89,8 +89,8 @@ class ValidateLaunch(Callback):
         from hydra import compose
 
         from lrprl.apps import check_output_dir
-        from lrprl.config import check_job
-        from lrprl.run import plain_config
+        from lrprl.runs.config import check_job
+        from lrprl.runs.run import plain_config
 
         try:
             check_slurm(config.hydra.launcher)

@@ -6,8 +6,8 @@ sweep validator read it).
     <run>/result.json    status (running | done | diverged | failed | preempted | terminated), final_performance,
                          final_success, eval_curve, frames, config_hash, config, and the robot's
                          entity and action names in the paper's order
-    <run>/run.mcap       the MCAP log (lrprl.mcap_log)
-    <run>/checkpoints/   the newest two checkpoints (lrprl.checkpoint)
+    <run>/run.mcap       the MCAP log (lrprl.runs.mcap_log)
+    <run>/checkpoints/   the newest two checkpoints (lrprl.runs.checkpoint)
     <run>/actor.pt       a done run's final policy, weights only (small: a study can commit it)
     <run>/.hydra/        Hydra's record of the resolved config
 
@@ -31,7 +31,7 @@ import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from lrprl.setting import Setting, of_config
+from lrprl.runs.setting import Setting, of_config
 
 RESULT = "result.json"
 LOG = "run.mcap"
@@ -209,7 +209,7 @@ def check(run_dir, chash: str) -> dict | None:
 
 def done_results(job_dir, config: dict, members: list[dict]) -> dict | None:
     """``{run directory: result}`` when every run of the job (``members``,
-    :func:`lrprl.config.member_configs`) is done with its own config — nothing to train, told
+    :func:`lrprl.runs.config.member_configs`) is done with its own config — nothing to train, told
     without torch (a relaunched sweep's finished jobs end in well under a second) — else None.
     A directory holding another config is :class:`RunDirConflict`, as for training."""
     results = {}

@@ -1,7 +1,7 @@
 """Hydra structured configs: the schema every ``conf/`` file and command-line override is checked against.
 
 The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablation``
-(lrprl.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
+(lrprl.runs.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
 (run lengths), ``explain`` (lrprl.lrp, for relevance logged during training).
 """
 
@@ -15,7 +15,7 @@ import typing
 from dataclasses import dataclass, field
 from enum import Enum
 
-from lrprl.setting import of_config
+from lrprl.runs.setting import of_config
 
 
 class NetKind(Enum):
@@ -191,7 +191,7 @@ def member_configs(config: dict) -> list[dict]:
 def check_one_shape(configs: list[dict]) -> None:
     """A ``ValueError`` unless every config's networks have one shape (an ensemble stacks them)."""
     from lrprl.envs.entities import entity_graph
-    from lrprl.setting import shape_key
+    from lrprl.runs.setting import shape_key
 
     shapes: dict[tuple, list[str]] = {}
     for c in configs:

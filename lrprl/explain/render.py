@@ -33,7 +33,7 @@ import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
 from lrprl.envs import entity_graph, env_kwargs, make_env, robot_spec, snapshot  # noqa: E402
-from lrprl.explain import EXPLAIN_SEED_OFFSET, load_policy  # noqa: E402
+from lrprl.explain.relevance import EXPLAIN_SEED_OFFSET, load_policy  # noqa: E402
 from lrprl.lrp import LRP, make_rule  # noqa: E402
 
 COLORMAP = "plasma"
@@ -185,9 +185,9 @@ def render_episode(
 ) -> dict:
     """The episode's video, timeline and log in ``out`` (module docstring): what was written.
     ``run_dir`` is a trained run's directory or, with ``robot``, an agent trained elsewhere
-    (:mod:`lrprl.agents`: an SB3 zip or ``package.module:factory``)."""
-    from lrprl.agents import load_agent
-    from lrprl.render_outputs import write_log, write_timeline, write_videos
+    (:mod:`lrprl.explain.agents`: an SB3 zip or ``package.module:factory``)."""
+    from lrprl.explain.agents import load_agent
+    from lrprl.explain.render_outputs import write_log, write_timeline, write_videos
 
     if robot is None:
         actor, config, frames = load_policy(Path(run_dir))
