@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lrprl.envs import env_kwargs, make_gym_env
+from lrprl.envs import EnvOptions, make_gym_env
 from lrprl.envs.entities import entity_graph
 from lrprl.envs.transforms import ToGraph
 from lrprl.explain.relevance import load_policy
@@ -150,7 +150,7 @@ def main():
     for seed in map(int, args.teachers.split(",")):
         actor, config, _ = load_policy(TEACHERS / f"seed{seed}")
         teacher = actor.module[0].module  # the MLPPolicy: observation → (μ, σ)
-        gym_env = make_gym_env(**env_kwargs(config))
+        gym_env = make_gym_env(EnvOptions.of_config(config))
         graph = entity_graph(config["env"]["name"])
         rng, generator = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
         states, targets = teacher_states(teacher, gym_env, args.episodes, rng)

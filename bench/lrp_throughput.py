@@ -94,7 +94,7 @@ VARIANTS = {
 
 
 def bench_variant(options, args):
-    env = make_env("walker2d", "graph", seed=0)
+    env = make_env("walker2d", obs="graph", seed=0)
     actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, **options)
     states = env.rollout(args.steps, break_when_any_done=False)
     lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)
@@ -104,7 +104,7 @@ def bench_variant(options, args):
 
 def bench_net(net, args):
     """(batched LRP s, literal loop s scaled to all steps, forward+backward s) for one net."""
-    env = make_env("walker2d", "graph" if net == "gn" else "flat", seed=0)
+    env = make_env("walker2d", obs="graph" if net == "gn" else "flat", seed=0)
     actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec)
     states = env.rollout(args.steps, break_when_any_done=False)
     lrp = LRP(actor, env.entity_graph, Epsilon(), track_absorbed=False)

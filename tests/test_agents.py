@@ -64,7 +64,7 @@ def sb3_mean(path, kind):
 
 
 def walker_states(n=32):
-    env = make_env("walker2d", "flat", seed=0)
+    env = make_env("walker2d", obs="flat", seed=0)
     return env.rollout(n, break_when_any_done=False)
 
 
@@ -81,7 +81,7 @@ def test_an_sb3_agent_is_explained_at_its_mean_as_captum_sees_its_own_modules(zi
             torch.testing.assert_close(actor(td.select("observation"))["loc"], mean(obs))
             squash = torch.tanh if kind != "ppo" else lambda x: x.clamp(-1, 1)
             torch.testing.assert_close(actor(td.select("observation"))["action"], squash(mean(obs)))
-        graph = make_env("walker2d", "flat").entity_graph
+        graph = make_env("walker2d", obs="flat").entity_graph
         ex = LRP(actor, graph, Epsilon(0.0))(td)
         torch.testing.assert_close(ex.entities.sum(-1) + ex.absorbed, ex.output, rtol=1e-5, atol=1e-5)
         if bias:
@@ -124,7 +124,7 @@ def test_a_module_by_import_path(tmp_path, monkeypatch):
         "explained": "pre-squash mean",
         "action": "tanh",
     }
-    ex = LRP(actor, make_env("walker2d", "flat").entity_graph)(walker_states(4))
+    ex = LRP(actor, make_env("walker2d", obs="flat").entity_graph)(walker_states(4))
     assert ex.entities.shape == (4, 6, 7)
     with pytest.raises(ValueError, match="observation/action sizes are 11/None, walker2d's are 17/6"):
         load_agent("my_agents:hopper_sized", "walker2d")

@@ -53,7 +53,7 @@ def test_a_done_run_keeps_its_critics_beside_its_actor(sweep, tmp_path):
 def _fetch_states():
     from lrprl.envs import make_env
 
-    return make_env("fetch_reach", "graph", seed=0).rollout(5)
+    return make_env("fetch_reach", obs="graph", seed=0).rollout(5)
 
 
 def test_loaded_policy_has_the_checkpointed_weights(sweep):

@@ -12,7 +12,7 @@ from helpers import run_app, sequential_rollouts
 from torch import nn
 
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
-from lrprl.envs import env_kwargs, make_env
+from lrprl.envs import EnvOptions, make_env
 from lrprl.explain.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
 from lrprl.explain.relevance import load_policy
 
@@ -30,7 +30,7 @@ def agent(net):
 @pytest.mark.parametrize("net", ["gn", "mlp"])
 def test_paired_rows_run_the_episode_a_lone_env_runs_from_that_seed(net):
     actor, config = agent(net)
-    lone = make_env(**env_kwargs(config))
+    lone = make_env(EnvOptions.of_config(config))
     lone.base_env._env.reset(seed=7)
     expected = sequential_rollouts(lone, actor, 1)
     for pool in (4, 2):  # one batch with an idle row; two batches

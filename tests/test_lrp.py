@@ -5,7 +5,7 @@ import torch
 from helpers import ROBOTS, sequential_rollouts
 from torch import nn
 
-from lrprl.envs import entity_graph, make_env
+from lrprl.envs import EnvOptions, entity_graph, make_env
 from lrprl.lrp import LRP, AlphaBeta, Epsilon, ZPlus, algorithm1, entity_importance, heatmap, joint_importance
 from lrprl.lrp.algorithm import average, rollout_states
 from lrprl.nets import build_actor_critic
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.fast
 
 def states(robot, net, n=16, seed=0):
     """Real visited states (random actions), with the keys the policy reads."""
-    env = make_env(robot, "graph" if net == "gn" else "flat", seed=seed)
+    env = make_env(robot, obs="graph" if net == "gn" else "flat", seed=seed)
     td = env.rollout(n, break_when_any_done=False)
     return td.apply(lambda x: x.double() if x.is_floating_point() else x)
 
@@ -155,7 +155,7 @@ def test_entities_with_different_inputs_get_different_relevance(robot):
 
 
 def test_hooks_leave_the_actor_unchanged():
-    env = make_env("fetch_reach", "graph", seed=0)
+    env = make_env("fetch_reach", obs="graph", seed=0)
     actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
     td = env.rollout(6)
 
@@ -176,12 +176,12 @@ def test_hooks_leave_the_actor_unchanged():
 
 
 def test_algorithm1_scores_and_sign_convention():
-    env = make_env("fetch_reach", "graph", seed=0)
+    env = make_env("fetch_reach", obs="graph", seed=0)
     actor, _ = build_actor_critic("gn", env.entity_graph, env.action_spec, hidden=(16, 8))
     kwargs = dict(env="fetch_reach", obs="graph")
-    st, graph = rollout_states(kwargs, 0, actor, episodes=2, max_steps=30)
+    st, graph = rollout_states(EnvOptions.of(**kwargs), 0, actor, episodes=2, max_steps=30)
     assert st.shape[0] == 60 and graph.entities == env.entity_graph.entities  # 2 episodes of 30 steps
-    r = algorithm1(actor, graph, rollout_states(kwargs, 0, actor, episodes=1)[0])
+    r = algorithm1(actor, graph, rollout_states(EnvOptions.of(**kwargs), 0, actor, episodes=1)[0])
     assert r.shape == (7, 8)
     per_step = LRP(actor, env.entity_graph)(st).entities
     torch.testing.assert_close(average(per_step), per_step.mean(0))
@@ -210,7 +210,7 @@ def test_the_batched_episodes_are_the_lone_envs_episodes_one_after_another(kwarg
     actor, _ = build_actor_critic(net, env.entity_graph, env.action_spec, hidden=(32, 16))
     actor = actor.double()
     lone = sequential_rollouts(env, actor, 4, max_steps=200)
-    batched, _ = rollout_states(kwargs, 11, actor, 4, max_steps=200)
+    batched, _ = rollout_states(EnvOptions.of(**kwargs), 11, actor, 4, max_steps=200)
     ends = lambda td: td["next", "done"].reshape(-1).nonzero().flatten().tolist()  # noqa: E731
     assert ends(batched) == ends(lone)
     lengths = set(torch.diff(torch.tensor([-1, *ends(lone)])).tolist())
@@ -247,7 +247,7 @@ def test_mean_aggregation_is_exact_in_float64():
 def test_spread_biases_conserve_relevance_exactly_even_at_reset_states(robot, net):
     """Reset states have many exact zeros (velocities, dead units): spreading by the structural
     mask (padding, means of nothing), not by ``x != 0``, leaves nothing absorbed."""
-    env = make_env(robot, "graph" if net == "gn" else "flat", seed=0)
+    env = make_env(robot, obs="graph" if net == "gn" else "flat", seed=0)
     resets = torch.stack([env.reset() for _ in range(8)])
     for td in (resets, states(robot, net).exclude("next")):
         td = td.apply(lambda x: x.double() if x.is_floating_point() else x)

@@ -70,7 +70,7 @@ def test_every_gn_submodule_is_called_once_per_forward():
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("net", ["gn", "mlp"])
 def test_actor_and_critic_shapes(robot, net):
-    env = make_env(robot, "graph" if net == "gn" else "flat", seed=0)
+    env = make_env(robot, obs="graph" if net == "gn" else "flat", seed=0)
     actor, qvalue = build_actor_critic(net, env.entity_graph, env.action_spec, hidden=(16, 8), mlp=(32, 32))
     td = env.rollout(4, actor)
     n_actions = len(env.entity_graph.action_names)

@@ -7,7 +7,7 @@ import pytest
 import torch
 from helpers import config, run_app, train_run
 
-from lrprl.envs import entity_graph, env_kwargs, make_env, snapshot
+from lrprl.envs import EnvOptions, entity_graph, make_env, snapshot
 from lrprl.explain.relevance import EXPLAIN_SEED_OFFSET, load_policy
 from lrprl.explain.render import COLORMAP, NoRenderer, Painter, colours_at, entity_geoms, rollout, step_values
 from lrprl.lrp import LRP, make_rule
@@ -25,7 +25,7 @@ def occluded_run(tmp_path_factory):
 
 def episode(run_dir):
     actor, cfg, _ = load_policy(run_dir)
-    env = make_env(**env_kwargs(cfg), seed=cfg["seed"] + EXPLAIN_SEED_OFFSET)
+    env = make_env(EnvOptions.of_config(cfg), seed=cfg["seed"] + EXPLAIN_SEED_OFFSET)
     states, poses = rollout(env, actor)
     return actor, cfg, env, states, poses
 

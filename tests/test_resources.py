@@ -28,9 +28,9 @@ def test_a_runs_buffer_takes_what_the_job_asks_for_it(env, net, critic, tmp_path
         taken = member.buffer.storage._storage.bytes()
     finally:
         member.finish("done")
-    assert taken == 4000 * row_bytes(env, net, critic=critic)
+    assert taken == 4000 * row_bytes(cfg)
     if critic:  # the MLP critic's flat observation is stored beside the GN actor's graph
-        assert row_bytes(env, net, critic=critic) > row_bytes(env, net)
+        assert row_bytes(cfg) > row_bytes(cfg | {"net": cfg["net"] | {"critic": None}})
     one = job_mem_gb(cfg | {"ensemble": {"size": 1, "settings": []}})
     ten = job_mem_gb(cfg | {"ensemble": {"size": 5, "settings": ["standard", "block:x"]}})
     assert one * GIB >= 2 * GIB + taken and ten * GIB >= 2 * GIB + 10 * taken

@@ -5,7 +5,7 @@ import torch
 from helpers import ROBOTS
 from torchrl.envs.utils import check_env_specs
 
-from lrprl.envs import entity_graph, make_env
+from lrprl.envs import EnvOptions, entity_graph, make_env
 from lrprl.envs.factory import batch_envs
 from lrprl.envs.transforms import ToGraph
 
@@ -26,7 +26,7 @@ def _rollout(env, actions):
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("obs", ["flat", "graph"])
 def test_specs_hold_and_reset_and_step_have_the_same_keys(robot, obs):
-    env = make_env(robot, obs, occlude=[entity_graph(robot).entities[1]], seed=0)
+    env = make_env(robot, obs=obs, occlude=[entity_graph(robot).entities[1]], seed=0)
     check_env_specs(env)
     reset = env.reset()
     step = env.rand_step(reset.clone())["next"]
@@ -39,7 +39,7 @@ def test_specs_hold_and_reset_and_step_have_the_same_keys(robot, obs):
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_graph_shapes_and_values(robot):
     g = entity_graph(robot)
-    env = make_env(robot, "graph", seed=1)
+    env = make_env(robot, obs="graph", seed=1)
     td = env.rollout(4)
     edges, x = td["graph", "edges"], td["observation"]
     assert edges.shape == (4, len(g.senders), g.edge_dim)
@@ -76,10 +76,10 @@ def test_occlusion_removes_exactly_the_entity_dims(robot, entity):
 
 
 def test_occluded_graph_drops_the_edge_or_the_goal():
-    env = make_env("walker2d", "graph", occlude=["thigh"])
+    env = make_env("walker2d", obs="graph", occlude=["thigh"])
     assert env.entity_graph.edge_entities == ("torso", "leg", "foot", "thigh_left", "leg_left", "foot_left")
     assert env.reset()["graph", "edges"].shape == (6, 5)
-    env = make_env("fetch_reach", "graph", occlude=["goal"])
+    env = make_env("fetch_reach", obs="graph", occlude=["goal"])
     assert env.reset()["graph", "globals"].shape == (0,)
 
 
@@ -151,7 +151,7 @@ def test_a_batched_env_steps_each_row_exactly_as_its_lone_env(robot):
     """Same seeds and actions: every key of every step (resets included) of row k equals env k alone."""
     kwargs = [{"env": robot, **m} for m in MEMBERS[robot]]
     lone, members = [make_env(**kw) for kw in kwargs], [make_env(**kw) for kw in kwargs]
-    batched = batch_envs(members, kwargs)
+    batched = batch_envs(members, [EnvOptions.of(**kw) for kw in kwargs])
     for k, (a, b) in enumerate(zip(lone, members)):
         a.set_seed(10 + k), b.set_seed(10 + k)
     tds, btd = [e.reset() for e in lone], batched.reset()
@@ -174,7 +174,7 @@ def test_a_batched_env_steps_each_row_exactly_as_its_lone_env(robot):
 def test_a_batched_env_refuses_members_of_other_shapes_or_robots():
     with pytest.raises(ValueError, match="shape"):
         kwargs = [{"env": "walker2d", "occlude": ["foot"]}, {"env": "walker2d", "occlude": ["torso"]}]
-        batch_envs([make_env(**kw) for kw in kwargs], kwargs)
+        batch_envs([make_env(**kw) for kw in kwargs], [EnvOptions.of(**kw) for kw in kwargs])
     with pytest.raises(ValueError, match="differ"):
         kwargs = [{"env": "walker2d"}, {"env": "walker2d", "max_episode_steps": 200}]
-        batch_envs([make_env(**kw) for kw in kwargs], kwargs)
+        batch_envs([make_env(**kw) for kw in kwargs], [EnvOptions.of(**kw) for kw in kwargs])

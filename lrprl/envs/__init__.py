@@ -1,25 +1,24 @@
 """Environments of the paper and any MuJoCo robot: the robot registry, the entities derived from
 its model, the joint-torque FetchReach, the graph and ablation transforms, the env factory.
 
-The registry, the entities and the name checks load without torch; the TorchRL side
+The registry, the entities and the env options (:class:`EnvOptions`, checked on construction) load without torch; the TorchRL side
 (:func:`make_env`, :func:`make_gym_env`, :func:`batch_envs`) is imported on first use."""
 
 from lrprl.envs.entities import EntityGraph, entity_graph
-from lrprl.envs.names import env_kwargs, validate
+from lrprl.envs.options import EnvOptions
 from lrprl.envs.robots import ROBOTS, Robot, make_gym, robot_spec
 
 __all__ = [
     "ROBOTS",
     "EntityGraph",
+    "EnvOptions",
     "Robot",
     "batch_envs",
     "entity_graph",
-    "env_kwargs",
     "make_env",
     "make_gym",
     "make_gym_env",
     "robot_spec",
-    "validate",
 ]
 
 

@@ -16,83 +16,49 @@ from torchrl.envs import (
     default_info_dict_reader,
 )
 
-from lrprl.envs.entities import GOAL, EntityGraph
-from lrprl.envs.names import validate
+from lrprl.envs.entities import GOAL
+from lrprl.envs.options import EnvOptions
 from lrprl.envs.robots import make_gym, robot_spec
 from lrprl.envs.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
 
 
 def make_env(
-    env: str,
-    obs: str = "flat",
-    occlude: Sequence[str] = (),
-    block: Sequence[str] = (),
-    block_mode: str = "lock",
-    seed: int | None = None,
-    device: str | torch.device = "cpu",
-    max_episode_steps: int | None = None,
-    gravity_compensation: bool = False,
-    include_rootx: bool = False,
+    env: EnvOptions | str, *, seed: int | None = None, device: str | torch.device = "cpu", **options
 ) -> TransformedEnv:
-    """Build the TorchRL env for ``env`` (a registry robot, by name or id, or any gymnasium MuJoCo id).
-
-    Args:
-        obs: ``flat`` (``"observation"``) or ``graph`` (adds the ``"graph"`` keys, see :class:`ToGraph`).
-        occlude: entities whose dims are removed from the observation.
-        block: joints (action elements, by entity name) that are blocked.
-        block_mode: ``lock`` (range locked in the model at the joint's reset angle: broken where
-            it stands), ``lock_at_zero`` (locked at 0, as the authors' code; on the tucked Fetch arm
-            the limit snaps the joint to 0 within a few steps) or ``zero_torque`` (their action
-            element is sent as 0).
-        max_episode_steps: override the gymnasium time limit (e.g. the authors' 200-step Walker).
-        gravity_compensation: FetchReachJoint only; MuJoCo ``gravcomp`` on the arm bodies.
-        include_rootx: locomotion robots; the root also observes its absolute position (Walker2d:
-            the authors' 18-dim observation; torso edge ``[x, z, θ, ẋ, ż, θ̇]``).
+    """The TorchRL env of ``env`` (an :class:`EnvOptions`, or a robot's name with its fields as
+    keywords: ``make_env("walker2d", obs="graph", block=["foot"])``), seeded if ``seed`` is given.
 
     The returned env carries ``env.entity_graph``: the (possibly occluded) graph it observes.
     """
-    graph, occlude, block = validate(env, obs, occlude, block, block_mode, include_rootx)
-    gym_env = _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx)
-    zeroed = [graph.action_names.index(j) for j in block] if block and block_mode == "zero_torque" else []
-    out = _wrap(GymWrapper(gym_env, device=device), graph, obs, [occlude], [zeroed])
+    env = EnvOptions.of(env, **options)
+    zeroed = [env.graph.action_names.index(j) for j in env.block] if env.block_mode == "zero_torque" else []
+    out = _wrap(GymWrapper(make_gym_env(env), device=device), env, [env.occlude], [zeroed])
     if seed is not None:
         out.set_seed(seed)
     return out
 
 
-def make_gym_env(
-    env: str,
-    obs: str = "flat",
-    occlude: Sequence[str] = (),
-    block: Sequence[str] = (),
-    block_mode: str = "lock",
-    max_episode_steps: int | None = None,
-    gravity_compensation: bool = False,
-    include_rootx: bool = False,
-):
-    """The gymnasium env that ``make_env`` (same arguments) wraps, without TorchRL's wrapper and
-    transforms: what :func:`batch_envs` steps, where only the simulator of each row is needed."""
-    graph, occlude, block = validate(env, obs, occlude, block, block_mode, include_rootx)
-    return _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx)
-
-
-def _gym_env(env, graph, block, block_mode, max_episode_steps, gravity_compensation, include_rootx):
-    """The robot's gymnasium env, its ``lock`` / ``lock_at_zero`` blocked joints locked in its model."""
-    robot = robot_spec(env)
-    gym_env = make_gym(robot.name, include_rootx, gravity_compensation, max_episode_steps)
-    if block and block_mode in ("lock", "lock_at_zero"):
+def make_gym_env(env: EnvOptions | str, **options):
+    """The gymnasium env that :func:`make_env` wraps, without TorchRL's wrapper and transforms (what
+    :func:`batch_envs` steps, where only each row's simulator is needed): the robot's env, its
+    ``lock`` / ``lock_at_zero`` blocked joints locked in its model."""
+    env = EnvOptions.of(env, **options)
+    robot, graph = robot_spec(env.robot), env.graph
+    gym_env = make_gym(robot.name, **env.robot_options())
+    if env.block and env.block_mode in ("lock", "lock_at_zero"):
         model = gym_env.unwrapped.model
-        joints = [int(model.actuator_trnid[graph.action_names.index(j), 0]) for j in block]
+        joints = [int(model.actuator_trnid[graph.action_names.index(j), 0]) for j in env.block]
         reset_pose = gym_env.unwrapped.init_qpos  # gymnasium's MujocoEnv and FetchReachJoint alike
-        centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if block_mode == "lock" else None
+        centers = [reset_pose[model.jnt_qposadr[j]] for j in joints] if env.block_mode == "lock" else None
         lock_joints(model, joints, centers, armature=robot.lock_armature)
     return gym_env
 
 
-def _wrap(base, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
+def _wrap(base, env: EnvOptions, occlude: list, zeroed: list):
     """``base`` (a ``GymWrapper``) with the transforms of a setting: float32, step count, episode
     return, zero-torque blocking, occlusion, the graph. ``occlude`` and ``zeroed`` hold one entry
     per row of ``base`` (one for a lone env); rows that differ get per-row transforms."""
+    graph = env.graph
     if GOAL in graph.entities:  # a goal-reaching task reports is_success
         base.set_info_dict_reader(
             default_info_dict_reader(
@@ -111,18 +77,18 @@ def _wrap(base, graph: EntityGraph, obs: str, occlude: list, zeroed: list):
             OccludeEntities(graph, occlude[0]) if same else OccludeEntities.per_row(graph, occlude)
         )
     observed = graph.without(occlude[0])
-    if obs == "graph":
+    if env.obs == "graph":
         transforms.append(ToGraph(observed))
     out = TransformedEnv(base, Compose(*transforms))
     out.entity_graph = observed
     return out
 
 
-def batch_envs(envs: Sequence, kwargs: Sequence[dict], device="cpu") -> TransformedEnv:
+def batch_envs(envs: Sequence, options: Sequence[EnvOptions], device="cpu") -> TransformedEnv:
     """One TorchRL env of batch ``[K]`` that steps the given envs' own gymnasium envs together.
 
-    ``envs[k]`` was built by ``make_env(**kwargs[k])`` (or is the gymnasium env
-    ``make_gym_env(**kwargs[k])``, which ``make_env`` would wrap). The gymnasium envs (their models with any
+    ``envs[k]`` was built by ``make_env(options[k])`` (or is the gymnasium env
+    ``make_gym_env(options[k])``, which ``make_env`` would wrap). The gymnasium envs (their models with any
     locked joints, their random generators, their time limits) are the very objects ``envs[k]``
     wraps, stepped by a gymnasium ``SyncVectorEnv`` without auto-reset (TorchRL resets the rows
     that are done, as it resets a lone env), under one copy of the transforms: one TorchRL step
@@ -134,26 +100,21 @@ def batch_envs(envs: Sequence, kwargs: Sequence[dict], device="cpu") -> Transfor
     """
     import gymnasium as gym
 
-    setting = ("occlude", "block", "block_mode", "seed")
-    first = {k: v for k, v in kwargs[0].items() if k not in setting}
-    for kw in kwargs:
-        if {k: v for k, v in kw.items() if k not in setting} != first:
-            raise ValueError(f"batch_envs: members differ beyond their settings: {first} vs {kw}")
-    graphs = [validate(kw["env"], kw.get("obs", "flat"), kw.get("occlude", ()), kw.get("block", ()),
-                       kw.get("block_mode", "lock"), kw.get("include_rootx", False)) for kw in kwargs]  # fmt: skip
-    graph = graphs[0][0]
-    occlude = [g[1] for g in graphs]
-    if len({len(OccludeEntities.kept_dims(graph, o)) for o in occlude}) > 1 or (
-        first.get("obs") == "graph" and len(set(occlude)) > 1
+    first = options[0]
+    if any(o.without_setting() != first.without_setting() for o in options):
+        raise ValueError(f"batch_envs: members differ beyond their settings: {first} vs {options}")
+    occlude = [o.occlude for o in options]
+    if len({len(OccludeEntities.kept_dims(first.graph, o)) for o in occlude}) > 1 or (
+        first.obs == "graph" and len(set(occlude)) > 1
     ):
         raise ValueError("batch_envs: members' observations differ in shape")
     zeroed = [  # (locked joints live in each member's own model)
-        [graph.action_names.index(j) for j in g[2]] if kw.get("block_mode") == "zero_torque" else []
-        for g, kw in zip(graphs, kwargs)
+        [first.graph.action_names.index(j) for j in o.block] if o.block_mode == "zero_torque" else []
+        for o in options
     ]
     vector = gym.vector.SyncVectorEnv(
         [lambda e=e: e.base_env._env if isinstance(e, TransformedEnv) else e for e in envs],
         autoreset_mode=gym.vector.AutoresetMode.DISABLED,
     )
     base = GymWrapper(vector, device=device)
-    return _wrap(base, graph, first.get("obs", "flat"), occlude, zeroed)
+    return _wrap(base, first, occlude, zeroed)

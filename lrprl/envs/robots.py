@@ -230,6 +230,14 @@ def _gym_spec(env_id: str):
         return None
 
 
+def check_options(robot: Robot, **options) -> None:
+    """Refuse an option (``include_rootx=True``, …) set for a robot the registry gives none."""
+    for key, value in options.items():
+        if value and key not in robot.options:
+            having = ", ".join(r.name for r in ROBOTS.values() if key in r.options)
+            raise ValueError(f"{key} applies to {having} only")
+
+
 def make_gym(
     name: str,
     include_rootx: bool = False,
@@ -246,12 +254,11 @@ def make_gym(
     kwargs = dict(robot.kwargs)
     if max_episode_steps:
         kwargs["max_episode_steps"] = max_episode_steps
-    for key, value in {"include_rootx": include_rootx, "gravity_compensation": gravity_compensation}.items():
+    options = {"include_rootx": include_rootx, "gravity_compensation": gravity_compensation}
+    check_options(robot, **options)
+    for key, value in options.items():
         if key in robot.options:
             kwargs.update(robot.options[key](value))
-        elif value:
-            having = ", ".join(r.name for r in ROBOTS.values() if key in r.options)
-            raise ValueError(f"{key} applies to {having} only")
     try:
         env = gym.make(robot.env_id, **kwargs)
     except (

@@ -67,13 +67,12 @@ def load_agent(spec: str, env: str, include_rootx: bool = False):
     from omegaconf import OmegaConf
     from tensordict.nn import TensorDictModule, TensorDictSequential
 
-    from lrprl.envs.entities import entity_graph
-    from lrprl.envs.robots import robot_spec
+    from lrprl.envs import EnvOptions
     from lrprl.runs.config import TrainConfig
     from lrprl.runs.run import plain_config
 
     check_spec(spec)
-    graph = entity_graph(robot_spec(env).name, include_rootx)
+    graph = EnvOptions(env, include_rootx=include_rootx).graph
     if spec.endswith(".zip"):
         net, squash, kind, sizes = _sb3(spec)
     else:

@@ -38,7 +38,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.analysis.stats import mean_ci
-from lrprl.envs import env_kwargs
+from lrprl.envs import EnvOptions
 from lrprl.envs.entities import EntityGraph
 from lrprl.envs.factory import batch_envs, make_gym_env
 from lrprl.explain.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
@@ -68,8 +68,8 @@ class PairedEpisodes:
     """
 
     def __init__(self, actor, config: dict, pool: int = 64):
-        self.actor, self.kwargs = actor, env_kwargs(config)
-        self.env = batch_envs([make_gym_env(**self.kwargs) for _ in range(pool)], [self.kwargs] * pool)
+        self.actor, self.options = actor, EnvOptions.of_config(config)
+        self.env = batch_envs([make_gym_env(self.options) for _ in range(pool)], [self.options] * pool)
         self.graph: EntityGraph = self.env.entity_graph
         self.flat = FlatPolicy(actor, self.graph)
         self.dtype = next(actor.parameters()).dtype

@@ -22,7 +22,7 @@ from lrprl.analysis.figures import (
     seed_heatmaps_figure,
 )
 from lrprl.analysis.heatmap_reading import count_readings, read_heatmap
-from lrprl.envs import env_kwargs, make_env
+from lrprl.envs import EnvOptions, make_env
 from lrprl.lrp import make_rule
 from lrprl.lrp.algorithm import (
     RELEVANCE_TOPIC,
@@ -64,7 +64,7 @@ def load_policy(run_dir: Path, device="cpu"):
     problem = policy_problem(run_dir) if ckpt is None else None
     if problem:
         raise checkpoint.CheckpointError(problem)
-    env = make_env(**env_kwargs(config))
+    env = make_env(EnvOptions.of_config(config))
     net = config["net"]
     actor = build_actor(net["kind"], env.entity_graph, env.action_spec, **net_options(net))
     env.close()
@@ -117,7 +117,7 @@ def load_critics(run_dir: Path, device="cpu"):
                 f"{run_dir}: no {CRITIC} and no checkpoint (a run that kept only its actor)"
             )
         state = critic_state(checkpoint.load_state(ckpt)["sac"])
-    env = make_env(**env_kwargs(config))
+    env = make_env(EnvOptions.of_config(config))
     net = config["net"]
     critics = [build_qvalue(net["kind"], env.entity_graph, env.action_spec, **net_options(net)) for _ in "12"]
     env.close()
@@ -165,7 +165,9 @@ def explain_policy(actor, config, episodes, rule, sign: str = "signed", seed_at:
     kernels: another summation order, amplified by the closed loop); in float64 they agree to
     ~1e-12 (``MKL_CBWR`` forces the other paths on one machine; tests/test_committed_agents.py)."""
     actor = actor.double()
-    states, graph = rollout_states(env_kwargs(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes)
+    states, graph = rollout_states(
+        EnvOptions.of_config(config), config["seed"] + EXPLAIN_SEED_OFFSET, actor, episodes
+    )
     r = algorithm1(actor, graph, states, rule, sign, seed_at)
     return r, {
         "steps": int(states.shape[0]),

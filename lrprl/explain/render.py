@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
-from lrprl.envs import entity_graph, env_kwargs, make_env, robot_spec, snapshot  # noqa: E402
+from lrprl.envs import EnvOptions, make_env, robot_spec, snapshot  # noqa: E402
 from lrprl.explain.relevance import EXPLAIN_SEED_OFFSET, load_policy  # noqa: E402
 from lrprl.lrp import LRP, make_rule  # noqa: E402
 
@@ -193,9 +193,9 @@ def render_episode(
         actor, config, frames = load_policy(Path(run_dir))
     else:
         (actor, config, _), frames = load_agent(str(run_dir), robot), None
-    env = make_env(**env_kwargs(config), seed=config["seed"] + EXPLAIN_SEED_OFFSET)
+    options = EnvOptions.of_config(config)
+    env, full = make_env(options, seed=config["seed"] + EXPLAIN_SEED_OFFSET), options.graph
     graph = env.entity_graph
-    full = entity_graph(config["env"]["name"], bool(config["env"].get("include_rootx")))
     if action != "all" and action not in graph.action_names:
         raise ValueError(f"unknown action {action!r}; valid: all, {', '.join(graph.action_names)}")
     states, poses = rollout(env, actor)

@@ -20,11 +20,15 @@ Scores of a relevance matrix ``R[i, c]`` (action i, entity c):
 from __future__ import annotations
 
 import copy
+from typing import TYPE_CHECKING
 
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.lrp.engine import LRP
+
+if TYPE_CHECKING:
+    from lrprl.envs import EnvOptions
 
 SIGNS = ("signed", "abs")
 RELEVANCE_TOPIC = "/relevance"
@@ -45,11 +49,11 @@ class InDtype:
 
 
 @torch.no_grad()
-def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int = 10**7):
+def rollout_states(options: EnvOptions, seed: int, actor, episodes: int, max_steps: int = 10**7):
     """States visited by ``episodes`` deterministic episodes, concatenated in episode order (a
     TensorDict ``[T·N]``), and the entity graph they observe.
 
-    The episodes are those a lone env ``make_env(**kwargs, seed=seed)`` runs one after another
+    The episodes are those a lone env ``make_env(options, seed=seed)`` runs one after another
     (episode j from its j-th reset), run side by side: ``episodes`` copies stepped as one batched
     env (:func:`lrprl.envs.factory.batch_envs`), copy j reset from the random generator the lone
     env has before its j-th reset (a reset is the only draw these envs make), so its episode is
@@ -65,13 +69,13 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
     from lrprl.envs.factory import batch_envs, make_gym_env
 
     # the gymnasium envs alone (make_env would wrap each in TorchRL; the batched env steps them)
-    lone, copies = make_gym_env(**kwargs), [make_gym_env(**kwargs) for _ in range(episodes)]
+    lone, copies = make_gym_env(options), [make_gym_env(options) for _ in range(episodes)]
     lone.reset(seed=seed)  # what make_env(seed=seed) does to it (TorchRL's set_seed)
     for env in copies:
         env.unwrapped.np_random = copy.deepcopy(lone.unwrapped.np_random)
         lone.reset()
     lone.close()
-    envs = [batch_envs(copies, [kwargs] * episodes)]  # (all kept open until the end: they share the copies)
+    envs = [batch_envs(copies, [options] * episodes)]  # (all kept open until the end: they share the copies)
     graph, dtype = envs[0].entity_graph, next(actor.parameters()).dtype
     policy = actor if dtype == envs[0].action_spec.dtype else InDtype(actor, envs[0].action_spec.dtype)
     rows, visited = list(range(episodes)), [[] for _ in range(episodes)]  # rows: the episode of each row
@@ -89,7 +93,7 @@ def rollout_states(kwargs: dict, seed: int, actor, episodes: int, max_steps: int
                 visited[row].append(states)
             segment, rows = [], [row for row, go in zip(rows, running.tolist()) if go]
             if rows and not running.all() and steps < max_steps:  # the ended episodes leave
-                envs.append(batch_envs([copies[row] for row in rows], [kwargs] * len(rows)))
+                envs.append(batch_envs([copies[row] for row in rows], [options] * len(rows)))
                 following = following[running]
             td = following
     for env in copies:

@@ -179,23 +179,30 @@ def member_configs(config: dict) -> list[dict]:
     settings = list(ensemble.get("settings") or [])
     seeds = range(config["seed"], config["seed"] + ensemble.get("size", 1))
     if not settings:
-        return [copy.deepcopy(config) | {"seed": s} for s in seeds]
+        return [member_config(config, s) for s in seeds]
     if config.get("setting") != settings[0]:
         raise ValueError(
             f"setting={config.get('setting')!r} must be ensemble.settings' first, {settings[0]!r} "
             "(it names the job's directory); e.g. setting='${ensemble.settings.0}'"
         )
-    return [copy.deepcopy(config) | {"setting": st, "seed": s} for st in settings for s in seeds]
+    return [member_config(config, (st, s)) for st in settings for s in seeds]
 
 
-def check_one_shape(configs: list[dict]) -> None:
-    """A ``ValueError`` unless every config's networks have one shape (an ensemble stacks them)."""
-    from lrprl.envs.entities import entity_graph
+def member_config(config: dict, key) -> dict:
+    """One run's config of a job's: ``key`` is its seed, or ``(setting, seed)`` in a pack."""
+    setting, seed = key if isinstance(key, tuple) else (config.get("setting", ""), key)
+    return copy.deepcopy(config) | {"setting": setting, "seed": seed}  # (no nested dict shared by two runs)
+
+
+def check_runs(configs: list[dict]) -> None:
+    """A ``ValueError`` unless every run's robot, entity, joint and block-mode names are valid
+    and their networks have one shape (an ensemble stacks them)."""
+    from lrprl.envs import EnvOptions
     from lrprl.runs.setting import shape_key
 
     shapes: dict[tuple, list[str]] = {}
-    for c in configs:
-        graph = entity_graph(c["env"]["name"], bool(c["env"].get("include_rootx")))
+    for c in configs:  # (each run's robot, entity, joint and block-mode names checked here)
+        graph = EnvOptions.of_config(c).graph
         setting = of_config(c)
         shapes.setdefault(shape_key(graph, setting, c["net"]["kind"]), []).append(str(setting))
     if len(shapes) > 1:
@@ -242,15 +249,6 @@ def check_job(config: dict) -> list[dict]:
     runs = member_configs(config)
     check_runs(runs)
     return runs
-
-
-def check_runs(configs: list[dict]) -> None:
-    """Each run's robot, entity, joint and block-mode names, and one network shape for all."""
-    from lrprl.envs.names import env_kwargs
-
-    for c in configs:
-        env_kwargs(c)
-    check_one_shape(configs)
 
 
 def schema_keys(schema, prefix: str = "") -> dict[str, type]:

@@ -6,9 +6,13 @@ the transition SAC stores (:func:`lrprl.sac.loss.batch_keys`). So a job needs::
 
     mem = base + runs × (per_run + buffer_size × row_bytes)
 
-``row_bytes`` is measured, not guessed: the bytes per row of the trainer's kind of replay
-buffer (``TensorDictReplayBuffer`` over ``LazyTensorStorage``) once it holds the robot's fake
-transition — the stored keys and what the buffer adds to them (its row index). ``base`` covers the interpreter, torch and MuJoCo; ``per_run`` a run's envs and networks.
+``row_bytes`` follows from the robot's entity graph alone (no env built, no torch): float32
+observation keys, now and next — the flat ``observation`` (``obs_dim``) and, for a GN, the
+graph's ``edges`` (E × edge_dim) and ``globals`` — the float32 action, the next step's float32
+``reward`` and bool ``terminated``, and the int64 row ``index`` the buffer adds. A GN actor with
+an MLP critic stores both observations. ``tests/test_resources.py`` checks it against the bytes
+the trainer's own buffer takes. ``base`` covers the interpreter, torch and MuJoCo; ``per_run`` a
+run's envs and networks.
 """
 
 from __future__ import annotations
@@ -16,39 +20,25 @@ from __future__ import annotations
 import math
 
 GIB = 2**30
+FLOAT32, BOOL, INT64 = 4, 1, 8
 
 
-def row_bytes(env: str, net: str, gravity_compensation=False, include_rootx=False, critic=None) -> int:
-    """Bytes of one stored transition for ``env`` with ``net`` (``gn`` | ``mlp``) and its critic
-    (``critic``, default the same kind: a GN actor with an MLP critic stores both observations)."""
-    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+def row_bytes(config: dict) -> int:
+    """Bytes of one stored transition of a run config (plain dict)."""
+    from lrprl.envs.options import EnvOptions
 
-    from lrprl.envs import make_env
-    from lrprl.nets.builders import obs_keys
-    from lrprl.sac.loss import batch_keys
-
-    obs = "graph" if net == "gn" else "flat"
-    built = make_env(env, obs=obs, gravity_compensation=gravity_compensation, include_rootx=include_rootx)
-    try:
-        keys = list(dict.fromkeys(obs_keys(net) + obs_keys(critic or net)))
-        rows = built.fake_tensordict().select(*batch_keys(keys)).expand(2).clone()
-    finally:
-        built.close()
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(2))
-    buffer.extend(rows)
-    return int(buffer.storage._storage.bytes()) // 2
+    graph = EnvOptions.of_config(config).graph  # the whole graph: occluded dims counted (a bound)
+    net = config["net"]
+    kinds = {net["kind"], net.get("critic") or net["kind"]}
+    obs = graph.obs_dim if "mlp" in kinds else 0
+    if "gn" in kinds:
+        obs += len(graph.senders) * graph.edge_dim + len(graph.global_index)
+    return 2 * obs * FLOAT32 + len(graph.action_names) * FLOAT32 + FLOAT32 + BOOL + INT64
 
 
 def job_mem_gb(config: dict, base_gb: float = 2.0, per_run_gb: float = 0.25) -> int:
     """Whole GiB a job of ``config`` (plain dict) needs: the module docstring's ``mem``."""
-    env, ensemble = config["env"], config.get("ensemble") or {}
+    ensemble = config.get("ensemble") or {}
     runs = int(ensemble.get("size", 1)) * max(1, len(ensemble.get("settings") or []))
-    row = row_bytes(
-        env["name"],
-        config["net"]["kind"],
-        env.get("gravity_compensation", False),
-        env.get("include_rootx", False),
-        config["net"].get("critic"),
-    )
-    buffers = runs * int(config["sac"]["buffer_size"]) * row / GIB
+    buffers = runs * int(config["sac"]["buffer_size"]) * row_bytes(config) / GIB
     return math.ceil(base_gb + runs * per_run_gb + buffers)

@@ -18,7 +18,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.collectors import Collector
 
-from lrprl.envs import env_kwargs, snapshot
+from lrprl.envs import EnvOptions, snapshot
 from lrprl.envs.factory import batch_envs
 
 
@@ -56,7 +56,7 @@ class BatchedCollection:
         config = members[0].config
         budget, frames = config["budget"], members[0].progress.frames
         self.env = batch_envs(
-            [m.env for m in members], [env_kwargs(m.config) for m in members], device=device
+            [m.env for m in members], [EnvOptions.of_config(m.config) for m in members], device=device
         )
         for m in members:
             m.env.set_seed(m.config["seed"] + frames)  # a fresh start's episodes follow the frame count

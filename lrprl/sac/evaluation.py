@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from lrprl.envs import env_kwargs
+from lrprl.envs import EnvOptions
 from lrprl.envs.factory import batch_envs
 
 
@@ -23,7 +23,9 @@ class BatchedEvaluation:
 
     def __init__(self, members, loss, device):
         self.members, self.loss = members, loss
-        self.env = batch_envs([m.eval_env for m in members], [env_kwargs(m.config) for m in members], device)
+        self.env = batch_envs(
+            [m.eval_env for m in members], [EnvOptions.of_config(m.config) for m in members], device
+        )
 
     @torch.no_grad()
     def run(self, episodes: int, max_steps: int = 10**7) -> list[TensorDict]:

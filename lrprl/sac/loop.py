@@ -18,7 +18,6 @@ in groups of equal frame count, each a :class:`Trainer`.
 
 from __future__ import annotations
 
-import copy
 import time
 from contextlib import ExitStack
 from itertools import groupby
@@ -32,7 +31,7 @@ from tqdm import tqdm
 from lrprl.nets.builders import critic_kind
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.runs import run
-from lrprl.runs.config import check_runs, check_train, member_configs, resolve_device
+from lrprl.runs.config import check_runs, check_train, member_config, member_configs, resolve_device
 from lrprl.runs.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.evaluation import BatchedEvaluation
@@ -55,8 +54,9 @@ def train_job(cfg, job_dir, on_eval_of=lambda config: []) -> dict:
     (:func:`lrprl.runs.config.member_configs`: ``ensemble.size`` seeds × ``ensemble.settings``) in its
     directory (:func:`lrprl.runs.run.member_dirs`): ``{run directory: result}``."""
     config = run.plain_config(cfg)
-    dirs = run.member_dirs(Path(job_dir), config, member_configs(config))
-    results = train(config, dirs, on_eval_of)
+    configs = member_configs(config)  # the runs' configs, derived once
+    dirs = run.member_dirs(Path(job_dir), config, configs)
+    results = _train(config, dict(zip(dirs, configs)), dirs, on_eval_of)
     return {dirs[key]: result for key, result in results.items()}
 
 
@@ -68,12 +68,16 @@ def train(cfg, run_dirs: dict, on_eval_of=lambda config: []) -> dict:
     before anything is written. ``on_eval_of(config)`` gives a run's evaluation callbacks.
     """
     base = run.plain_config(cfg)
+    return _train(base, {key: member_config(base, key) for key in run_dirs}, run_dirs, on_eval_of)
+
+
+def _train(base: dict, configs: dict, run_dirs: dict, on_eval_of) -> dict:
+    """:func:`train` of the runs' ``configs`` (``{key: config}``, the keys of ``run_dirs``)."""
     check_train(base)
+    check_runs(list(configs.values()))  # every member's names, before anything is written
     device = resolve_device(base["device"])
     if base["torch_threads"]:
         torch.set_num_threads(base["torch_threads"])
-    configs = {key: _member_config(base, key) for key in run_dirs}
-    check_runs(list(configs.values()))  # every member's names, before anything is written
     sources = {key: run.source_run(c) if c.get("init_from") else None for key, c in configs.items()}
     for key, config in configs.items():  # every member's directory, read only: a conflict stops all
         run.check(Path(run_dirs[key]), run.config_hash(config))
@@ -118,12 +122,6 @@ def _claim(run_dirs: dict, configs: dict, held: ExitStack) -> tuple[dict, list]:
         else:
             todo.append((key, configs[key], chash, run_dir))
     return results, todo
-
-
-def _member_config(base: dict, key) -> dict:
-    """Run ``key``'s config: ``key`` is its seed, or ``(setting, seed)`` for a pack of settings."""
-    setting, seed = key if isinstance(key, tuple) else (base.get("setting", ""), key)
-    return copy.deepcopy(base) | {"setting": setting, "seed": seed}  # (no nested dict shared by two runs)
 
 
 class Stack:

@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 
-from lrprl.envs import env_kwargs, make_env
+from lrprl.envs import EnvOptions, make_env
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import build_qvalue, net_options
 from lrprl.runs import checkpoint, run
@@ -212,8 +212,8 @@ def _build(config: dict, device):
     """``(env, eval env, actor, Q₁, Q₂, replay buffer)`` of a run, as its seed decides: the
     policy and two independently initialised critics (PyTorch's default initialisation)."""
     torch.manual_seed(config["seed"])
-    kwargs = env_kwargs(config)
-    env, eval_env = make_env(**kwargs, device=device), make_env(**kwargs, device=device)
+    options = EnvOptions.of_config(config)
+    env, eval_env = make_env(options, device=device), make_env(options, device=device)
     net = config["net"]
     shape = (net["kind"], env.entity_graph, env.action_spec)
     actor, q1 = build_actor_critic(*shape, **net_options(net))

@@ -12,7 +12,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from lrprl.envs import entity_graph
+from lrprl.envs import EnvOptions
 from lrprl.runs import run
 from lrprl.runs.mcap_log import McapWriter, rewrite_log
 
@@ -50,7 +50,7 @@ class Progress:
 
 def new_result(config: dict, chash: str, source) -> dict:
     """A run's ``result.json`` while it trains; ``source``: the ``(run_dir, result)`` it adapts."""
-    graph = entity_graph(config["env"]["name"], config["env"]["include_rootx"])
+    graph = EnvOptions.of_config(config).graph
     result = {"status": "running", "config_hash": chash, "config": config}
     result["host"] = {"torch_threads": torch.get_num_threads(), "slurm_job": os.environ.get("SLURM_JOB_ID")}
     result.update(entities=list(graph.entities), actions=list(graph.action_names))
