@@ -11,11 +11,11 @@ from helpers import ROBOTS, TINY, config, run_app, train_run
 
 from lrprl.envs import make_env
 from lrprl.envs.entities import entity_graph
+from lrprl.envs.setting import Setting, all_settings
 from lrprl.runs import run
 from lrprl.runs.config import member_configs
 from lrprl.runs.mcap_log import read_log
 from lrprl.runs.resolvers import seed_starts, setting_packs
-from lrprl.runs.setting import Setting, all_settings
 from lrprl.sac import train
 from lrprl.sac.loss import StackedSACLoss
 

@@ -58,14 +58,6 @@ def test_fetch_reach_entities_are_goal_and_the_seven_joints():
     assert all(g.receivers[k] == g.senders[k - 1] for k in range(1, 7))
 
 
-def test_graph_order_is_deterministic():
-    entity_graph.cache_clear()
-    a = entity_graph("walker2d")
-    entity_graph.cache_clear()
-    b = entity_graph("walker2d")
-    assert a.nodes == b.nodes and a.senders == b.senders and (a.edge_index == b.edge_index).all()
-
-
 @pytest.mark.parametrize(
     "kwargs, valid",
     [

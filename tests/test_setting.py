@@ -5,7 +5,7 @@ from helpers import ROBOTS
 
 from lrprl.envs import ROBOTS as REGISTRY
 from lrprl.envs import entity_graph
-from lrprl.runs.setting import KINDS, STANDARD, Setting, all_settings, of_config
+from lrprl.envs.setting import KINDS, STANDARD, Setting, all_settings, of_config
 
 pytestmark = pytest.mark.fast
 

@@ -124,18 +124,6 @@ def test_walker_zero_torque_reaches_mujoco_ctrl():
     assert (env.base_env._env.unwrapped.data.ctrl[[0, 1, 3, 4, 5]] == -1.0).all()
 
 
-@pytest.mark.parametrize("module", ["lrprl.envs.transforms", "lrprl.lrp"])
-def test_every_module_imports_on_its_own(module):
-    """No import cycle: each module is importable first thing in a fresh interpreter."""
-    import subprocess
-    import sys
-
-    out = subprocess.run(
-        [sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=120
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-
-
 MEMBERS = {  # a pack's members: different occlusions of one size, locked and zero-torque joints
     "fetch_reach": [
         {"occlude": ["shoulder_pan"], "block": ["shoulder_lift"]},

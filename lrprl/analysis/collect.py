@@ -6,8 +6,8 @@ import csv
 from collections import Counter
 from pathlib import Path
 
+from lrprl.envs.setting import STANDARD, of_config
 from lrprl.runs.run import RESULT, find_runs, launched_config, mismatch, read_result, started_runs
-from lrprl.runs.setting import STANDARD, of_config
 
 COLUMNS = [
     "run_dir", "env", "net", "setting", "kind", "target", "seed", "status",

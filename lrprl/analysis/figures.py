@@ -11,7 +11,7 @@ import numpy as np
 matplotlib.use("Agg")  # before pyplot: files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 
-from lrprl.runs.setting import KINDS  # noqa: E402
+from lrprl.envs.setting import KINDS  # noqa: E402
 
 
 def _label(name: str) -> str:

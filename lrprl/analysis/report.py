@@ -20,8 +20,8 @@ from lrprl.analysis import adaptation, adaptation_report, faithfulness_report, s
 from lrprl.analysis.collect import reportable, write_csv
 from lrprl.analysis.figures import evaluation_figure
 from lrprl.analysis.sections import CORRECTION_NAMES, explanation_section, group_section
+from lrprl.envs.setting import KINDS, Setting
 from lrprl.runs.run import env_folder
-from lrprl.runs.setting import KINDS, Setting
 
 
 def _robot_order(rows: list[dict]) -> dict[str, list[str]]:

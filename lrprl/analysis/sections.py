@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from lrprl.analysis.figures import heatmap_figure
-from lrprl.runs.setting import KINDS
+from lrprl.envs.setting import KINDS
 
 CORRECTION_NAMES = {"holm": "Holm", "bh": "Benjamini–Hochberg", "none": "none"}
 

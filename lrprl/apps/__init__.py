@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 from contextlib import contextmanager
-from pathlib import Path
 
 
 def register() -> None:
@@ -43,17 +42,3 @@ def one_line_errors(app: str, errors: tuple[type[BaseException], ...], reraise: 
         if reraise or os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         raise SystemExit(f"{app}: {e}") from None
-
-
-def check_output_dir(path, option: str) -> Path:
-    """``path`` if the app can create it (or write into it) as a directory, checked before the
-    app writes anything anywhere; a ``ValueError`` naming the obstacle otherwise."""
-    path = Path(path)
-    for parent in [path, *path.parents]:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ValueError(f"{option}={path}: {parent} is a file, not a directory")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise ValueError(f"{option}={path}: {parent} is not writable")
-            break
-    return path

@@ -5,12 +5,12 @@ from __future__ import annotations
 import hydra
 from omegaconf import OmegaConf
 
-from lrprl.apps import check_output_dir, one_line_errors, register
+from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import ExplainConfig, explain_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.explain.agents import check_agents
 from lrprl.runs.config import check_keys
-from lrprl.runs.run import check_explainable, plain_config
+from lrprl.runs.run import check_explainable, check_output_dir, plain_config
 
 register()
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import hydra
 
 from lrprl.analysis.collect import reportable
-from lrprl.apps import check_output_dir, one_line_errors, register
+from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import ReportConfig, report_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.runs.config import check_keys
-from lrprl.runs.run import plain_config
+from lrprl.runs.run import check_output_dir, plain_config
 
 register()
 

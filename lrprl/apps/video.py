@@ -14,12 +14,17 @@ from pathlib import Path  # noqa: E402
 import hydra  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from lrprl.apps import check_output_dir, one_line_errors, register  # noqa: E402
+from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
 from lrprl.explain.agents import check_agents  # noqa: E402
 from lrprl.runs.config import check_keys  # noqa: E402
-from lrprl.runs.run import plain_config, policy_problem, read_result  # noqa: E402
+from lrprl.runs.run import (  # noqa: E402
+    check_output_dir,  # noqa: E402
+    plain_config,
+    policy_problem,
+    read_result,
+)
 
 register()
 

@@ -19,6 +19,7 @@ from torchrl.envs import (
 from lrprl.envs.entities import GOAL
 from lrprl.envs.options import EnvOptions
 from lrprl.envs.robots import make_gym, robot_spec
+from lrprl.envs.snapshot import gym_env
 from lrprl.envs.transforms import OccludeEntities, ToGraph, ZeroTorque, lock_joints
 
 
@@ -113,7 +114,7 @@ def batch_envs(envs: Sequence, options: Sequence[EnvOptions], device="cpu") -> T
         for o in options
     ]
     vector = gym.vector.SyncVectorEnv(
-        [lambda e=e: e.base_env._env if isinstance(e, TransformedEnv) else e for e in envs],
+        [lambda e=e: gym_env(e) if isinstance(e, TransformedEnv) else e for e in envs],
         autoreset_mode=gym.vector.AutoresetMode.DISABLED,
     )
     base = GymWrapper(vector, device=device)

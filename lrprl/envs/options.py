@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from lrprl.envs.entities import EntityGraph, entity_graph
 from lrprl.envs.robots import check_options, robot_spec
-from lrprl.runs.setting import BLOCK_MODES, of_config
+from lrprl.envs.setting import BLOCK_MODES, of_config
 
 OBS_KINDS = ("flat", "graph")
 

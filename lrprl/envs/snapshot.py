@@ -20,8 +20,12 @@ import torch
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
-def _gym_env(env) -> gym.Env:
-    return env.base_env._env  # TransformedEnv → GymWrapper → the gymnasium env (with its wrappers)
+def gym_env(env) -> gym.Env:
+    """The gymnasium env (with its wrappers; a ``SyncVectorEnv`` for a batched env) that a TorchRL
+    env of :mod:`lrprl.envs.factory` wraps: ``TransformedEnv`` → ``GymWrapper`` → gymnasium."""
+    # pinned: torchrl 0.15.0 — GymWrapper keeps the wrapped env as ``_env``, with no public
+    # accessor (tests/test_pins.py fails in one line if an upgrade moves it)
+    return env.base_env._env
 
 
 def _time_limit(env: gym.Env) -> gym.wrappers.TimeLimit | None:
@@ -34,14 +38,16 @@ def _time_limit(env: gym.Env) -> gym.wrappers.TimeLimit | None:
 
 def snapshot(env) -> dict:
     """Everything the env's next step depends on (see the module docstring)."""
-    gym_env = _gym_env(env)
-    u = gym_env.unwrapped
+    genv = gym_env(env)
+    u = genv.unwrapped
     state = np.empty(mujoco.mj_stateSize(u.model, STATE))
     mujoco.mj_getState(u.model, u.data, state, STATE)
-    limit = _time_limit(gym_env)
+    limit = _time_limit(genv)
     out = {
         "mujoco": torch.from_numpy(state),
         "rng": json.dumps(u.np_random.bit_generator.state),
+        # pinned: gymnasium 1.4.0 — TimeLimit counts in ``_elapsed_steps``, read and written with
+        # no public accessor (tests/test_pins.py)
         "elapsed_steps": -1 if limit is None or limit._elapsed_steps is None else int(limit._elapsed_steps),
     }
     if hasattr(u, "goal"):
@@ -51,13 +57,13 @@ def snapshot(env) -> dict:
 
 def restore(env, saved: dict) -> None:
     """Put a :func:`snapshot` back into ``env`` (built with the same arguments)."""
-    gym_env = _gym_env(env)
-    u = gym_env.unwrapped
+    genv = gym_env(env)
+    u = genv.unwrapped
     mujoco.mj_setState(u.model, u.data, saved["mujoco"].numpy(), STATE)
     mujoco.mj_forward(u.model, u.data)
     u.np_random.bit_generator.state = json.loads(saved["rng"])
-    limit = _time_limit(gym_env)
+    limit = _time_limit(genv)
     if limit is not None and saved["elapsed_steps"] >= 0:
-        limit._elapsed_steps = saved["elapsed_steps"]
+        limit._elapsed_steps = saved["elapsed_steps"]  # (pinned above)
     if "goal" in saved:
         u.goal = saved["goal"].numpy().copy()

@@ -38,7 +38,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from lrprl.analysis.stats import mean_ci
-from lrprl.envs import EnvOptions
+from lrprl.envs import EnvOptions, snapshot
 from lrprl.envs.entities import EntityGraph
 from lrprl.envs.factory import batch_envs, make_gym_env
 from lrprl.explain.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
@@ -100,7 +100,7 @@ class PairedEpisodes:
         pad = pool - n  # idle rows run the first condition, unrecorded
         mask = torch.stack(masks + [masks[0]] * pad)
         value = torch.stack(values + [values[0]] * pad).to(self.dtype)
-        for env, seed in zip(self.env.base_env._env.envs, seeds + [seeds[0]] * pad):
+        for env, seed in zip(snapshot.gym_env(self.env).envs, seeds + [seeds[0]] * pad):
             env.reset(seed=seed)  # the TorchRL reset below draws the episode from this state
         td = self.env.reset()
         ended = torch.zeros(pool, dtype=torch.bool)

@@ -81,7 +81,7 @@ def step_values(r: torch.Tensor, actions: list[str], action: str) -> np.ndarray:
 def rollout(env, actor):
     """One deterministic episode: ``(states [T], poses)``; ``poses[t]`` is what MuJoCo needs to
     draw state t (``qpos``, ``qvel``, the goal)."""
-    base = snapshot._gym_env(env).unwrapped
+    base = snapshot.gym_env(env).unwrapped
 
     def pose():
         return base.data.qpos.copy(), base.data.qvel.copy(), np.array(getattr(base, "goal", ()), float)
@@ -159,7 +159,7 @@ def colours_at(values: np.ndarray, observed: list[str], everyone: list[str]) -> 
 
 def paint_episode(env, robot: str, full, poses, values, height: int, width: int) -> list[np.ndarray]:
     """Each pose drawn with its step's entity colours (:func:`colours_at`)."""
-    graph, base = env.entity_graph, snapshot._gym_env(env).unwrapped
+    graph, base = env.entity_graph, snapshot.gym_env(env).unwrapped
     painter = Painter(base.model, base.data, robot, height, width)
     geoms = entity_geoms(base.model, graph, full)
     try:

@@ -1,7 +1,6 @@
 """The run layer: what every app shares about a run, apart from what it trains or explains.
 
 * :mod:`~lrprl.runs.config` — the structured config (schema of ``conf/``) and its checks;
-* :mod:`~lrprl.runs.setting` — the ablation setting of a run (standard, occlusion, blocking);
 * :mod:`~lrprl.runs.run` — the run directory: layout, ``result.json``, config hash, finding runs;
 * :mod:`~lrprl.runs.checkpoint` — atomic checkpoints; :mod:`~lrprl.runs.preemption` — signals;
 * :mod:`~lrprl.runs.mcap_log` (read, write; no torch) and :mod:`~lrprl.runs.mcap_logger`

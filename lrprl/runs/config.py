@@ -1,7 +1,7 @@
 """Hydra structured configs: the schema every ``conf/`` file and command-line override is checked against.
 
 The groups mirror the code: ``env`` (lrprl.envs), ``net`` (lrprl.nets), ``ablation``
-(lrprl.runs.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
+(lrprl.envs.setting, lrprl.envs.transforms: occlusion / blocking), ``sac`` (lrprl.sac), ``budget``
 (run lengths), ``explain`` (lrprl.lrp, for relevance logged during training).
 """
 
@@ -15,7 +15,7 @@ import typing
 from dataclasses import dataclass, field
 from enum import Enum
 
-from lrprl.runs.setting import of_config
+from lrprl.envs.setting import of_config
 
 
 class NetKind(Enum):
@@ -198,7 +198,7 @@ def check_runs(configs: list[dict]) -> None:
     """A ``ValueError`` unless every run's robot, entity, joint and block-mode names are valid
     and their networks have one shape (an ensemble stacks them)."""
     from lrprl.envs import EnvOptions
-    from lrprl.runs.setting import shape_key
+    from lrprl.envs.setting import shape_key
 
     shapes: dict[tuple, list[str]] = {}
     for c in configs:  # (each run's robot, entity, joint and block-mode names checked here)

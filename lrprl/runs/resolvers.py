@@ -4,8 +4,8 @@ interpolates."""
 
 from __future__ import annotations
 
+from lrprl.envs.setting import all_settings as settings_of
 from lrprl.runs.run import run_path_of
-from lrprl.runs.setting import all_settings as settings_of
 
 
 def _plain(value):
@@ -45,7 +45,7 @@ def setting_packs(env: str, net: str = "mlp") -> str:
     """Every setting of ``env``'s robot (as :func:`all_settings`) in packs that one ensemble can
     stack, for a sweeper over ``ensemble.settings``: ``[standard,block:…],[occlude:…],…``."""
     from lrprl.envs.entities import entity_graph
-    from lrprl.runs.setting import packs
+    from lrprl.envs.setting import packs
 
     return ",".join("[" + ",".join(map(str, pack)) + "]" for pack in packs(entity_graph(env), _plain(net)))
 

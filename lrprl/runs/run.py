@@ -31,7 +31,7 @@ import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from lrprl.runs.setting import Setting, of_config
+from lrprl.envs.setting import Setting, of_config
 
 RESULT = "result.json"
 LOG = "run.mcap"
@@ -355,3 +355,17 @@ def started_runs(root: Path) -> list[Path]:
         if not (run_dir / RESULT).is_file():
             out.append(run_dir)
     return out
+
+
+def check_output_dir(path, option: str) -> Path:
+    """``path`` if the app can create it (or write into it) as a directory, checked before the
+    app writes anything anywhere; a ``ValueError`` naming the obstacle otherwise."""
+    path = Path(path)
+    for parent in [path, *path.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{option}={path}: {parent} is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ValueError(f"{option}={path}: {parent} is not writable")
+            break
+    return path

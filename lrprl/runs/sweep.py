@@ -30,6 +30,8 @@ SEED_KEYS = ("seed",)
 
 def job_overrides(config) -> list[list[str]]:
     """The override list of every job of the multirun ``config`` (sweeper params + command line)."""
+    # pinned: hydra-core 1.3.8 — the basic sweeper's own split of the overrides into jobs (a
+    # static method of an internal module; the sweep plugins do the same; tests/test_pins.py)
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 
     params = config.hydra.sweeper.get("params") or {}
@@ -71,9 +73,8 @@ def job_config(config) -> dict:
 
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
-        from lrprl.apps import check_output_dir
         from lrprl.runs.config import check_device, check_job
-        from lrprl.runs.run import RunDirConflict, check, config_hash, member_dirs
+        from lrprl.runs.run import RunDirConflict, check, check_output_dir, config_hash, member_dirs
 
         try:
             job_dir = check_output_dir(config.hydra.run.dir, "hydra.run.dir")
@@ -88,9 +89,8 @@ class ValidateLaunch(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.apps import check_output_dir
         from lrprl.runs.config import check_job
-        from lrprl.runs.run import plain_config
+        from lrprl.runs.run import check_output_dir, plain_config
 
         try:
             check_slurm(config.hydra.launcher)

@@ -6,9 +6,9 @@ actions drawn from its own generator — ``ε ~ N(0, I)`` for ``a = tanh(μ + σ
 ``rsample``), or in the random phase ``env.rand_action()`` — and on resume its env snapshot,
 carried step and generator put back.
 
-The one private TorchRL attribute used: ``Collector._carrier``, the step in progress (the last
-observation, the episode's counters and done flags). Its ``state_dict`` does not include it,
-and a mid-episode checkpoint that resumes bit for bit needs it.
+``Collector._carrier`` (private; pinned, torchrl 0.15.0, tests/test_pins.py) is the step in
+progress (the last observation, the episode's counters and done flags). Its ``state_dict`` does
+not include it, and a mid-episode checkpoint that resumes bit for bit needs it.
 """
 
 from __future__ import annotations
@@ -78,7 +78,9 @@ class BatchedCollection:
                 snapshot.restore(m.env, state["env"])
                 rows.append(TensorDict(state["carrier"], batch_size=[]))
                 m.rng = state["torch_rng"]
-            self.collector._carrier.update(torch.stack(rows).to(self.collector._carrier.device))
+            self.collector._carrier.update(
+                torch.stack(rows).to(self.collector._carrier.device)
+            )  # (pinned: module docstring)
 
     def collect(self, random: bool) -> list[TensorDict]:
         """One batch of ``frames_per_batch`` steps for every member: ``[member's batch, …]``."""
@@ -92,7 +94,10 @@ class BatchedCollection:
     def state(self, k: int) -> dict:
         """Where member ``k`` stands: its env snapshot and carried step (for its checkpoint)."""
         m = self.members[k]
-        return {"env": snapshot.snapshot(m.env), "carrier": self.collector._carrier[k].clone().to_dict()}
+        return {
+            "env": snapshot.snapshot(m.env),
+            "carrier": self.collector._carrier[k].clone().to_dict(),
+        }  # (pinned)
 
     def without(self, keep: list[int], loss, device) -> BatchedCollection:
         """A collection of members ``keep`` only, each where it stands (after mates left)."""

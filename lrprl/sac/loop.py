@@ -266,7 +266,9 @@ class Trainer:
             index = torch.randint(0, len(storage), (size,), generator=m.generator)
             for noise in noises:
                 noise.append(torch.randn(size, n_actions, generator=m.generator))
-            data, index = storage._storage, index.to(storage.device)  # (the storage's TensorDict)
+            # pinned: torchrl 0.15.0 — LazyTensorStorage holds its rows as the TensorDict ``_storage``;
+            # its columns indexed directly, the hot path (tests/test_pins.py)
+            data, index = storage._storage, index.to(storage.device)
             for column, key in zip(columns, keys):
                 column.append(data.get(key).index_select(0, index))
         batch = TensorDict({}, batch_size=[len(self.members), size], device=self.device)

@@ -88,6 +88,8 @@ class StackedSACLoss(LossModule):
         self.actor_network_params = stack_parameters(policies)
         self.qvalue_network_params = stack_parameters(qvalues)
         self.target_qvalue_network_params = stack_parameters(qvalues, trainable=False)
+        # pinned: torchrl 0.15.0 — a LossModule lists in ``_has_update_associated`` the target
+        # networks a SoftUpdate must track (SACLoss sets the same entry; tests/test_pins.py)
         self._has_update_associated = {"qvalue_network": False}
         k = len(policies)
         self.log_alpha = nn.Parameter(torch.full((k,), math.log(alpha_init)))
