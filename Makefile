@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-critics study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: gl faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-critics study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -15,7 +15,18 @@ LAUNCH   := $(if $(filter basic,$(strip $(LAUNCHER))),,hydra/launcher=$(strip $(
 ARGS     ?=         # extra overrides for every lrprl-train of a target, e.g. ARGS="budget=smoke"
 SLURM_DIR ?= /tmp/lrprl-slurm
 
-install: $(STAMP)
+install: $(STAMP) gl
+
+# Headless rendering (lrprl-video, make run, the render tests): MuJoCo's EGL backend over Mesa's
+# software EGL, from Debian's packages where it is missing (as root; otherwise one line says what
+# to install). CI requires it (.ci/run: LRPRL_RENDER=required), so the render tests never skip there.
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+gl:
+	@ldconfig -p | grep -q libEGL_mesa || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  { DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $(GL_PACKAGES) >/dev/null 2>&1 || \
+	    { apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -q --no-install-recommends $(GL_PACKAGES) >/dev/null 2>&1; }; }; } || \
+	  echo "no headless GL here (Mesa's EGL): lrprl-video cannot render; install $(GL_PACKAGES)" >&2
 
 # uv installs the pinned packages (downloads and unpacking on every core), looking where pip looks
 # for local wheels (a CPU torch wheel): PIP_FIND_LINKS, or pip's own configuration. Then two
@@ -42,7 +53,7 @@ $(STAMP): pyproject.toml constraints.txt
 # the suite on TEST_JOBS workers (pytest-xdist), test by test, but the SLURM module on one worker
 # (xdist_group: its cluster is started once); the 25 slowest tests listed at the end
 TEST_JOBS ?= 2
-test: $(STAMP)
+test: $(STAMP) gl
 	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadgroup --durations=25
 
 # The suite against torch 2.11 (the oldest torch the pinned torchrl 0.15 / tensordict 0.15 take,
@@ -103,7 +114,7 @@ test-slow: $(STAMP)
 # First, in seconds, the committed GN agents that reach the goal (docs/results/fetch_reach_recipe/gn):
 # their explanation and one of them on video; then the demo-scale pipeline, whose agents train
 # 2 000 frames and cannot learn the task in that.
-run: $(STAMP)
+run: $(STAMP) gl
 	$(EXPLAIN) runs=[$(AGENTS)] episodes=20 log_to_runs=false training=false out=multirun/trained_agents/explain
 	$(VIDEO) run=$(AGENTS)/seed0 out=multirun/trained_agents/video
 	$(TRAIN) -m +experiment=demo_explanation $(LAUNCH)
@@ -214,7 +225,7 @@ adaptation-walker2d: $(STAMP)
 	$(REPORT) sweeps=[multirun/walker2d_adaptation] relevance=multirun/walker2d_explanation/explain/relevance.json
 
 # make video RUN=<run dir> [ACTION=all|<action>]: one episode, each entity coloured by its relevance
-video: $(STAMP)
+video: $(STAMP) gl
 	@test -n "$(RUN)" || { echo "usage: make video RUN=<run directory> [ACTION=all|<action>]"; exit 2; }
 	$(VIDEO) run=$(RUN) $(if $(ACTION),action=$(ACTION))
 

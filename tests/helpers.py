@@ -34,6 +34,31 @@ TINY = [
 ]
 
 
+def assert_png_shows(path, draw, what: str = ""):
+    """The app's PNG at ``path`` is, pixel for pixel, the figure ``draw(p)`` writes to ``p`` from
+    the numbers the test read back from the app's own files (so the image shows those numbers:
+    the figure functions' artists are checked against their data in tests/test_figures.py)."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as d:
+        again = os.path.join(d, "again.png")
+        draw(again)
+        shown, expected = iio.imread(path), iio.imread(again)
+    assert shown.shape == expected.shape and np.array_equal(shown, expected), f"{path} does not show {what}"
+    assert len(np.unique(shown.reshape(-1, shown.shape[-1]), axis=0)) > 16, f"{path} is nearly blank"
+
+
+def no_renderer(why: str):
+    """Skip a render test where this machine cannot draw a frame — fail instead where rendering
+    is required (``LRPRL_RENDER=required``: CI, whose ``make test`` installs a headless GL)."""
+    import pytest
+
+    if os.environ.get("LRPRL_RENDER") == "required":
+        pytest.fail(f"rendering is required here (LRPRL_RENDER=required): {why}", pytrace=False)
+    pytest.skip(why)
+
+
 def config(*overrides):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         return compose("train", overrides=[*TINY, *overrides])

@@ -1,11 +1,12 @@
 """Fault adaptation: continue a trained run under a broken joint, and the adaptation report."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import TINY, config, run_app, train_run
+from helpers import TINY, assert_png_shows, config, run_app, train_run
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from lrprl.analysis import adaptation, adaptation_report
@@ -109,9 +110,22 @@ def test_an_adaptation_sweep_and_its_report(sources, tmp_path):
     assert rep.returncode == 0, rep.stderr[-3000:]
     md = (out / "report.md").read_text()
     assert "## Fault adaptation: fetch_reach, MLP agents" in md and "How to read this" in md
-    assert (out / "adaptation_fetch_reach_mlp.png").stat().st_size > 0
-    assert (out / "adaptation_importance_fetch_reach_mlp.png").stat().st_size > 0
     summary = json.loads((out / "report.json").read_text())["fetch_reach_mlp_adaptation"]
+    a_run = json.loads(next((sweep / "adapted").rglob("result.json")).read_text())
+    title = "fetch_reach (MLP agents): fault adaptation"
+
+    def draw(name):  # both figures are drawn at once: each check compares one of them
+        def into(p):
+            d = Path(p).parent
+            adaptation_report.figures(
+                summary, a_run["entities"], a_run["actions"], d, "fetch_reach_mlp", title
+            )
+            Path(p).write_bytes((d / name).read_bytes())
+
+        return into
+
+    for name in ("adaptation_fetch_reach_mlp.png", "adaptation_importance_fetch_reach_mlp.png"):
+        assert_png_shows(out / name, draw(name), name)
     assert list(summary["joints"]) == ["shoulder_pan", "elbow_flex", "wrist_flex"]  # the robot's order
     elbow = summary["joints"]["elbow_flex"]
     assert elbow["seeds"] == [0, 1] and elbow["scratch"]["n"] == 2 and elbow["entity_importance"]["n"] == 2

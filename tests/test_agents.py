@@ -8,6 +8,7 @@ import gymnasium as gym
 import pytest
 import torch
 from captum.attr import InputXGradient
+from helpers import no_renderer
 
 from lrprl.envs import make_env
 from lrprl.explain.agents import check_agents, load_agent
@@ -177,7 +178,7 @@ def test_an_sb3_agent_on_video(zips, tmp_path):
     try:
         info = render_episode(str(zips["sac"]), tmp_path / "video", "foot", 96, 128, robot="walker2d")
     except NoRenderer as e:
-        pytest.skip(str(e))
+        no_renderer(str(e))
     video = iio.imread(tmp_path / "video" / "episode.mp4", index=None)
     assert len(video) == info["steps"] and info["frames"] is None
     assert len(read_log(tmp_path / "video" / "episode.mcap").topic("/relevance/step")) == info["steps"]

@@ -1,13 +1,15 @@
 """lrprl-explain on real trained runs: files, aggregation over seeds, MCAP logging, training curves."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import config, run_app
+from helpers import assert_png_shows, config, run_app
 
-from lrprl.explain.relevance import during_training, find_runs, load_critics, load_policy
+from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
+from lrprl.explain.relevance import during_training, figure_title, find_runs, load_critics, load_policy
 from lrprl.runs import checkpoint
 from lrprl.runs.mcap_log import read_log
 from lrprl.sac import train
@@ -82,8 +84,32 @@ def test_explain_app_over_a_sweep(sweep, tmp_path):
     assert max(report["entity_importance"]) == 1.0 and max(report["joint_importance"]) == 1.0
     npz = np.load(out / "relevance.npz")
     np.testing.assert_allclose(npz["per_run"], per_run, rtol=1e-6)
-    for fig in ("heatmap.png", "importance.png", "importance_over_training.png"):
-        assert (out / fig).stat().st_size > 5000, fig
+    actions, entities, title = report["actions"], report["entities"], figure_title(report)
+    assert_png_shows(
+        out / "heatmap.png", lambda p: heatmap_figure(heat, actions, entities, p, title), "the heatmap"
+    )
+    spread = [
+        np.std([r[k] for r in report["per_run"]], axis=0, ddof=1)
+        for k in ("entity_importance", "joint_importance")
+    ]
+    assert_png_shows(
+        out / "importance.png",
+        lambda p: importance_figure(
+            entities, report["entity_importance"], actions, report["joint_importance"], p, *spread
+        ),
+        "the importances",
+    )
+    logs = [read_log(Path(r) / "run.mcap") for r in find_runs([sweep]) if (Path(r) / "run.mcap").is_file()]
+    training = [m for log in logs for m in log.topic("/relevance") if m["source"] == "training"]
+    frames = sorted({m["frame"] for m in training})
+    over = np.array(
+        [np.mean([m["entity_importance"] for m in training if m["frame"] == f], 0) for f in frames]
+    )
+    assert_png_shows(
+        out / "importance_over_training.png",
+        lambda p: importance_over_training_figure(frames, over, entities, p),
+        "importance over training",
+    )
     log = read_log(sweep / "seed0" / "run.mcap")
     assert log.complete
     sources = [m["source"] for m in log.topic("/relevance")]

@@ -1,6 +1,7 @@
 """A non-editable install: the wheel ``pip`` builds from this tree holds the package and its
 Hydra config tree, and its console scripts run from a directory that is not the repository."""
 
+import json
 import os
 import subprocess
 import sys
@@ -31,11 +32,17 @@ def test_the_wheel_installs_and_its_apps_run_from_anywhere(tmp_path):
     bin_ = target / "bin"
     out = run([str(bin_ / "lrprl-train"), *TINY, "net=mlp", "hydra.run.dir=run"], cwd=work, env=env)
     assert out.startswith("done:") or "\ndone:" in out, out
-    assert (work / "run" / "actor.pt").is_file()
+    result = json.loads((work / "run" / "result.json").read_text())
+    assert result["status"] == "done" and result["frames"] == result["config"]["budget"]["total_frames"]
     run([str(bin_ / "lrprl-explain"), "runs=[run]", "episodes=1", "out=explained"], cwd=work, env=env)
-    assert (work / "explained" / "relevance.json").is_file()
+    explained = json.loads((work / "explained" / "relevance.json").read_text())
+    assert explained["entities"] == result["entities"] and explained["actions"] == result["actions"]
+    heat = explained["heatmap"]  # rows scaled to their maximum: one 1 per action
+    assert len(heat) == len(result["actions"]) and all(max(row) == 1.0 for row in heat)
     faith = ["runs=[run]", "episodes=2", "methods=[lrp_epsilon,saliency]", "references=[zero]", "random_orders=1",
              "max_states=10", "pool=2", "out=faith"]  # fmt: skip
     run([str(bin_ / "lrprl-faithfulness"), *faith], cwd=work, env=env)  # captum, its conf, from the wheel
-    assert (work / "faith" / "faithfulness.md").is_file()
-    run([str(bin_ / "lrprl-inspect"), "run/run.mcap"], cwd=work, env=env)
+    md = (work / "faith" / "faithfulness.md").read_text()
+    assert "lrp_epsilon" in md and "saliency" in md and "ρ" in md, md[:2000]
+    shown = run([str(bin_ / "lrprl-inspect"), "run/run.mcap"], cwd=work, env=env)
+    assert "/eval" in shown and "/train" in shown, shown

@@ -1,15 +1,18 @@
 """Relevance on the robot (lrprl-video): frames coloured by each step's relevance, one frame per
 step, a timeline equal to Algorithm 1's per-state relevance."""
 
+import json
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
 import torch
-from helpers import config, run_app, train_run
+from helpers import assert_png_shows, config, no_renderer, run_app, train_run
 
 from lrprl.envs import EnvOptions, entity_graph, make_env, snapshot
 from lrprl.explain.relevance import EXPLAIN_SEED_OFFSET, load_policy
 from lrprl.explain.render import COLORMAP, NoRenderer, Painter, colours_at, entity_geoms, rollout, step_values
+from lrprl.explain.render_outputs import write_timeline
 from lrprl.lrp import LRP, make_rule
 from lrprl.lrp.algorithm import algorithm1
 from lrprl.runs.mcap_log import read_log
@@ -38,11 +41,11 @@ def test_each_entitys_pixels_carry_its_relevance_and_an_occluded_one_none(occlud
     assert "wrist_roll" not in graph.entities and "wrist_roll" in full.entities
     r = LRP(actor, graph, make_rule("epsilon"), track_absorbed=False)(states).entities
     values = step_values(r, list(graph.action_names), "all")
-    base = snapshot._gym_env(env).unwrapped
+    base = snapshot.gym_env(env).unwrapped
     try:
         painter = Painter(base.model, base.data, "fetch_reach", 240, 320)
     except NoRenderer as e:
-        pytest.skip(str(e))
+        no_renderer(str(e))
     geoms = entity_geoms(base.model, graph, full)
     t = int(values.max(1).argmax())  # the step where some entity is at the top of the scale
     colours = colours_at(values[t], list(graph.entities), list(full.entities))
@@ -80,15 +83,21 @@ def test_the_video_has_a_frame_per_step_and_the_timeline_is_algorithm_1s_per_sta
     out = tmp_path / "video"
     proc = run_app("lrprl-video", f"run={occluded_run}", f"out={out}")
     if proc.returncode == 1 and "cannot render" in proc.stderr:
-        pytest.skip(proc.stderr.strip().splitlines()[-1])
+        no_renderer(proc.stderr.strip().splitlines()[-1])
     assert proc.returncode == 0, proc.stderr[-2000:]
     actor, cfg, env, states, _ = episode(occluded_run)  # the same seeded episode again
     steps = states.shape[0]
     assert len(iio.imread(out / "episode.gif", index=None)) == steps
     assert sum(1 for _ in iio.imiter(out / "episode.mp4")) == steps
-    assert (out / "timeline.png").stat().st_size > 10_000
     log = read_log(out / "episode.mcap")
     messages = log.topic("/relevance/step")
+    graph, info = env.entity_graph, json.loads(log.metadata["episode"]["json"])
+    shown = torch.tensor(  # what the log says, in float64: the timeline must plot exactly these
+        [[[m[f"{a}:{e}"] for e in graph.entities] for a in graph.action_names] for m in messages],
+        dtype=torch.float64,
+    )
+    assert_png_shows(out / "timeline.png", lambda p: write_timeline(
+        shown, [m["reward"] for m in messages], list(graph.entities), list(graph.action_names), p, info), "the timeline")  # fmt: skip
     assert log.complete and [m["step"] for m in messages] == list(range(steps))
     graph = env.entity_graph
     r = LRP(actor, graph, make_rule("epsilon"), track_absorbed=False)(states).entities
@@ -121,7 +130,7 @@ def test_walker2d_renders_too(tmp_path):
     try:
         info = render_episode(run_dir, tmp_path / "video", "foot", 120, 160, gif=(7, 3))
     except NoRenderer as e:
-        pytest.skip(str(e))
+        no_renderer(str(e))
     assert info["steps"] >= 7
     video = iio.imread(tmp_path / "video" / "episode.mp4", index=None)
     assert len(video) == info["steps"] and video.shape[1:3] == (120, 160 + 18)  # + the colour bar

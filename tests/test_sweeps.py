@@ -5,8 +5,9 @@ import json
 import os
 
 import pytest
-from helpers import TINY, run_app
+from helpers import TINY, assert_png_shows, run_app
 
+from lrprl.analysis.figures import evaluation_figure
 from lrprl.runs.mcap_log import read_log
 
 SWEEP = [*TINY, "net=mlp", "env=fetch_reach"]
@@ -63,8 +64,9 @@ def test_joblib_sweep_report_and_a_second_launch_that_runs_nothing(tmp_path):
     assert len(rows) == 7 and rows[0].startswith("run_dir,env,net,setting")
     md = (out / "report.md").read_text()
     assert "| standard | 2 |" in md and "occlude:goal" in md and "block:elbow_flex" in md
-    assert (out / "evaluation_fetch_reach_mlp.png").stat().st_size > 10000
     summary = json.loads((out / "report.json").read_text())["fetch_reach_mlp"]["summary"]
+    assert_png_shows(out / "evaluation_fetch_reach_mlp.png",
+                     lambda p: evaluation_figure(summary, None, p, "fetch_reach (MLP agents)"), "the evaluation")  # fmt: skip
     assert summary["settings"]["standard"]["normalised"] == pytest.approx(1.0)
     assert set(summary["tests"]) == {"occlude", "block"}
 

@@ -301,8 +301,7 @@ def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
         entities=np.asarray(entities),
         **arrays,
     )
-    n = len(per_run)
-    title = f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {report['episodes']} episodes"
+    n, title = len(per_run), figure_title(report)
     heatmap_figure(arrays["heatmap"], actions, entities, out / "heatmap.png", title)
     if n > 1:
         seeds = [r["seed"] for r in report["per_run"]]
@@ -321,6 +320,12 @@ def _write(out: Path, report: dict, per_run: torch.Tensor) -> None:
         spread["entity_importance"],
         spread["joint_importance"],
     )
+
+
+def figure_title(report: dict) -> str:
+    """The heatmap's title: robot, net, seeds and episodes of a ``relevance.json``."""
+    n = len(report["per_run"])
+    return f"{report['env']} {report['net'].upper()}: LRP relevance, {n} seed{'s' * (n > 1)} x {report['episodes']} episodes"
 
 
 def importance_over_training(runs, out: Path) -> Path | None:
