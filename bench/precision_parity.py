@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 from lrprl.analysis import stats
-from lrprl.runs.run import find_runs, read_result
+from lrprl.runs.finding import find_runs
+from lrprl.runs.run import read_result
 
 
 def numbers(folder: str) -> dict[str, list[float]]:

@@ -11,7 +11,7 @@ import yaml
 
 from lrprl.analysis.collect import collect
 from lrprl.analysis.report import faithfulness, summarise
-from lrprl.runs import run
+from lrprl.runs import finding, run
 
 pytestmark = pytest.mark.fast
 
@@ -84,10 +84,10 @@ def test_find_and_collect_runs_in_every_state(tmp_path):
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / run.RESULT).write_text("[1, 2]")
-    assert run.find_runs([tmp_path]) == sorted(
+    assert finding.find_runs([tmp_path]) == sorted(
         [broken, *(p.parent for p in tmp_path.rglob("seed*/result.json"))]
     )
-    assert run.started_runs(tmp_path) == [killed]
+    assert finding.started_runs(tmp_path) == [killed]
     rows = {r["run_dir"]: r for r in collect([tmp_path])}
     assert rows[str(killed)]["status"] == "missing" and rows[str(broken)]["status"] == "unreadable"
     goal = rows[str(tmp_path / "fetch_reach/mlp/occlude-goal/seed1")]
@@ -98,7 +98,7 @@ def test_find_and_collect_runs_in_every_state(tmp_path):
         "done",
     )
     with pytest.raises(FileNotFoundError):
-        run.find_runs([tmp_path / "nowhere"])
+        finding.find_runs([tmp_path / "nowhere"])
 
 
 def test_summary_order_and_faithfulness_on_fixed_numbers(tmp_path):
@@ -206,7 +206,7 @@ def test_a_result_copied_into_another_seeds_directory_is_a_mismatch_not_a_second
     custom = tmp_path / "curves" / "mine"  # a directory of the user's own naming is not judged by its name
     custom.mkdir(parents=True)
     (custom / run.RESULT).write_text((seed0 / run.RESULT).read_text())
-    assert run.mismatch(custom, run.read_result(custom)) is None
+    assert finding.mismatch(custom, run.read_result(custom)) is None
 
 
 def test_the_layout_has_one_owner_that_the_configs_and_the_trainer_use(tmp_path):

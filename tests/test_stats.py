@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from lrprl.analysis import stats
+from lrprl.analysis import resampling, stats
 
 pytestmark = pytest.mark.fast
 
@@ -138,7 +138,7 @@ def test_the_pairings_p_is_scipys_permutation_test(n):
     bit, ties and every alternative included; past n! > 50 000 (n = 9) it is scipy's random test."""
     rng = np.random.default_rng(n)
     x = rng.random(n)
-    spearman = lambda b, axis=-1: stats._spearman(np.broadcast_to(x, b.shape), b, axis)  # noqa: E731
+    spearman = lambda b, axis=-1: resampling.spearman_along(np.broadcast_to(x, b.shape), b, axis)  # noqa: E731
     gap = lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis)  # noqa: E731
     for y in (
         rng.random(n),
@@ -151,11 +151,11 @@ def test_the_pairings_p_is_scipys_permutation_test(n):
                 scipy_p = sps.permutation_test((y,), statistic, permutation_type="pairings", vectorized=True,
                                                n_resamples=50_000, alternative=alternative,
                                                random_state=np.random.default_rng(1)).pvalue  # fmt: skip
-                ours = stats.pairings_p(y, statistic, alternative, np.random.default_rng(1))
+                ours = resampling.pairings_p(y, statistic, alternative, np.random.default_rng(1))
                 assert ours == float(scipy_p), (y, alternative)
 
 
 def test_order_p_counts_the_random_orders_as_good():
-    assert stats.order_p(3.0, [1, 2, 3, 4]) == pytest.approx(3 / 5)
-    assert stats.order_p(9.0, [1, 2]) == pytest.approx(1 / 3)
-    assert math.isnan(stats.order_p(1.0, []))
+    assert resampling.order_p(3.0, [1, 2, 3, 4]) == pytest.approx(3 / 5)
+    assert resampling.order_p(9.0, [1, 2]) == pytest.approx(1 / 3)
+    assert math.isnan(resampling.order_p(1.0, []))

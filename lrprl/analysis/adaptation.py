@@ -126,8 +126,7 @@ def summarise_joint(adapted_runs: list[dict], scratch_runs: list[dict]) -> dict:
 
 
 def _mean_ci(values) -> dict:
-    m, lo, hi = stats.mean_ci(values)
-    return {"mean": m, "ci_low": lo, "ci_high": hi, "n": len(values), "values": list(values)}
+    return stats.mean_ci_fields(values) | {"n": len(values), "values": list(values)}
 
 
 def summarise(

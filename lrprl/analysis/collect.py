@@ -7,7 +7,8 @@ from collections import Counter
 from pathlib import Path
 
 from lrprl.envs.setting import STANDARD, of_config
-from lrprl.runs.run import RESULT, find_runs, launched_config, mismatch, read_result, started_runs
+from lrprl.runs.finding import find_runs, launched_config, mismatch, started_runs
+from lrprl.runs.run import RESULT, read_result
 
 COLUMNS = [
     "run_dir", "env", "net", "setting", "kind", "target", "seed", "status",

@@ -16,15 +16,15 @@ import numpy as np
 from scipy import stats
 
 from lrprl.analysis.figures import _label, heatmap_figure, plt, save
-from lrprl.analysis.stats import magnitude_gap, mean_ci, order_p, rank_correlation
+from lrprl.analysis.resampling import order_p
+from lrprl.analysis.stats import magnitude_gap, mean_ci_fields, rank_correlation, spearman
 
 PAPER = "lrp_epsilon/signed"  # the paper's explanation: LRP-ε (≈ LRP-0), signed importance
 
 
 def _ci(values, bounds=(-np.inf, np.inf)) -> dict:
-    """Mean and Student-t 95 % CI over agents, the CI clipped to ``bounds`` (a correlation's ±1)."""
-    m, lo, hi = mean_ci([v for v in values if v is not None and not np.isnan(v)])
-    return {"mean": m, "ci_low": float(np.clip(lo, *bounds)), "ci_high": float(np.clip(hi, *bounds))}
+    """Mean and Student-t 95 % CI over agents (the missing left out), clipped to ``bounds``."""
+    return mean_ci_fields([v for v in values if v is not None and not np.isnan(v)], bounds)
 
 
 def _bootstrap(values, n_resamples: int = 2000, seed: int = 0) -> dict:
@@ -47,13 +47,6 @@ def _pooled_order_p(values, randoms, n_resamples: int = 20_000, seed: int = 0) -
     return float((1 + np.sum(null >= np.mean(values))) / (1 + n_resamples))
 
 
-def _spearman(x, y) -> float:
-    """Spearman's ρ, NaN where either side is constant."""
-    if np.ptp(x) == 0 or np.ptp(y) == 0:
-        return math.nan
-    return float(stats.spearmanr(x, y).statistic)
-
-
 def _method(runs: list[dict], key: str, drops: np.ndarray, change: np.ndarray) -> dict:
     """One method / score: its metrics per agent and pooled over the agents."""
     method, score = key.split("/")
@@ -62,8 +55,8 @@ def _method(runs: list[dict], key: str, drops: np.ndarray, change: np.ndarray) -
     for a, run in enumerate(runs):
         d = run["deletion"]
         per_agent.append({  # point values (the CIs and p-values are the pooled ones')
-            "spearman": _spearman(imp[a], drops[a]),
-            "spearman_action": _spearman(imp[a], change[a]),
+            "spearman": spearman(imp[a], drops[a]),
+            "spearman_action": spearman(imp[a], change[a]),
             "gap": magnitude_gap(imp[a], drops[a], n_resamples=0)["gap"],
             "aopc": d["aopc"][key], "aopc_p": order_p(d["aopc"][key], d["random_aopc"]),
             "action_aopc": d["action_aopc"][key],

@@ -19,23 +19,37 @@
   the ablated entities/joints, with a paired percentile-bootstrap confidence interval and a
   permutation p-value (exact where the pairings can be enumerated); magnitude faithfulness, the
   mean gap between the normalised importance and the normalised drop (:func:`magnitude_gap`),
-  and an order's AOPC among random orders' (:func:`order_p`).
+  and an order's AOPC among random orders' (:func:`lrprl.analysis.resampling.order_p`).
 """
 
 from __future__ import annotations
 
-import functools
-import itertools
 import math
 from collections.abc import Sequence
 
 import numpy as np
 from scipy import stats
 
+from lrprl.analysis.resampling import pairings_p, pearson_along, spearman_ci
+
 METHODS = ("welch", "student_curves")
 CORRECTIONS = ("holm", "bh", "none")
 MIN_N = 3  # seeds per group below which a test gives no p-value
 ALPHA = 0.05
+
+
+def spearman(x, y) -> float:
+    """Spearman's ρ (scipy), NaN where either side is constant."""
+    if np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    return float(stats.spearmanr(x, y).statistic)
+
+
+def mean_ci_fields(values: Sequence[float], bounds=(-math.inf, math.inf)) -> dict:
+    """:func:`mean_ci` as ``{"mean", "ci_low", "ci_high"}``, the interval clipped to ``bounds``
+    (a correlation's ±1)."""
+    m, lo, hi = mean_ci(values)
+    return {"mean": m, "ci_low": float(np.clip(lo, *bounds)), "ci_high": float(np.clip(hi, *bounds))}
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
@@ -191,10 +205,10 @@ def rank_correlation(importance, drop, n_resamples: int = 2000, seed: int = 0, l
         kendall_p=float(tau.pvalue),
     )
 
-    out["ci_low"], out["ci_high"] = _spearman_ci(x, y, n_resamples, seed, level)
+    out["ci_low"], out["ci_high"] = spearman_ci(x, y, n_resamples, seed, level)
     rx, ry = stats.rankdata(x), stats.rankdata(y)  # (a permuted y ranks as its ranks permuted: ranked once)
     out["spearman_permutation_p"] = pairings_p(  # y's order permuted against x
-        ry, lambda b, axis=-1: _pearson(np.broadcast_to(rx, b.shape), b, axis), "two-sided",
+        ry, lambda b, axis=-1: pearson_along(np.broadcast_to(rx, b.shape), b, axis), "two-sided",
         np.random.default_rng(seed),
     )  # fmt: skip
     return out
@@ -226,72 +240,6 @@ def magnitude_gap(importance, drop, n_resamples: int = 2000, seed: int = 0, leve
     out["ci_low"], out["ci_high"] = float(boot.confidence_interval.low), float(boot.confidence_interval.high)
     out["permutation_p"] = pairings_p(y, lambda b, axis=-1: np.abs(np.broadcast_to(x, b.shape) - b).mean(axis), "less", rng)  # fmt: skip
     return out
-
-
-PAIRINGS_RESAMPLES = 50_000  # every pairing up to n = 8 (8! = 40 320): the exact test
-
-
-def pairings_p(y, statistic, alternative: str, rng, n_resamples: int = PAIRINGS_RESAMPLES) -> float:
-    """The p-value of ``scipy.stats.permutation_test((y,), statistic, permutation_type="pairings",
-    vectorized=True, n_resamples=n_resamples, alternative=alternative, random_state=rng)``.
-
-    Where the ``n!`` pairings can be enumerated (``n! ≤ n_resamples``) the test is exact and this
-    is its null distribution, ``statistic(y[π])`` over every permutation ``π`` (one cached table:
-    scipy builds it from Python tuples at every call, ~50 ms at n = 8), and scipy's p: the share of
-    the null at or below (``less``) / above (``greater``) the observed statistic within scipy's
-    100-eps tolerance for ties; ``two-sided`` twice the smaller, at most 1. Otherwise scipy's own
-    random pairings (tests/test_stats.py holds both to scipy)."""
-    n = y.shape[-1]
-    if math.factorial(n) > n_resamples:
-        return float(stats.permutation_test((y,), statistic, permutation_type="pairings", vectorized=True,
-                                            n_resamples=n_resamples, alternative=alternative, random_state=rng).pvalue)  # fmt: skip
-    observed, null = np.asarray(statistic(y, axis=-1)), statistic(y[_every_pairing(n)], axis=-1)
-    gamma = np.abs(np.finfo(observed.dtype).eps * 100 * observed)
-    less = np.count_nonzero(null <= observed + gamma) / null.size
-    greater = np.count_nonzero(null >= observed - gamma) / null.size
-    return float(
-        min({"less": less, "greater": greater, "two-sided": 2 * min(less, greater)}[alternative], 1.0)
-    )
-
-
-@functools.cache
-def _every_pairing(n: int) -> np.ndarray:
-    """Every permutation of ``range(n)``, one per row (``[n!, n]``, itertools' order)."""
-    table = np.array(list(itertools.permutations(range(n))), dtype=np.intp)
-    table.flags.writeable = False
-    return table
-
-
-def order_p(value: float, random_values) -> float:
-    """One-sided permutation p of an order's statistic (an AOPC) among random orders':
-    ``(1 + #{random ≥ value}) / (1 + R)``."""
-    r = np.asarray(random_values, float)
-    return float((1 + np.sum(r >= value)) / (1 + r.size)) if r.size else math.nan
-
-
-def _spearman_ci(x, y, n_resamples: int, seed: int, level: float) -> tuple[float, float]:
-    """Paired percentile-bootstrap CI of Spearman's ρ (a resample that repeats one pair has no ρ:
-    it counts as 0)."""
-
-    def statistic(a, b, axis=-1):
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.nan_to_num(_spearman(a, b, axis), nan=0.0)
-
-    boot = stats.bootstrap((x, y), statistic, paired=True, vectorized=True, n_resamples=n_resamples,
-                           confidence_level=level, method="percentile", random_state=np.random.default_rng(seed))  # fmt: skip
-    return float(boot.confidence_interval.low), float(boot.confidence_interval.high)
-
-
-def _spearman(a, b, axis=-1):
-    """Spearman's ρ along ``axis``: Pearson's r of the ranks."""
-    return _pearson(stats.rankdata(a, axis=axis), stats.rankdata(b, axis=axis), axis)
-
-
-def _pearson(ra, rb, axis=-1):
-    """Pearson's r along ``axis``."""
-    ra = ra - ra.mean(axis=axis, keepdims=True)
-    rb = rb - rb.mean(axis=axis, keepdims=True)
-    return (ra * rb).sum(axis) / np.sqrt((ra**2).sum(axis) * (rb**2).sum(axis))
 
 
 def kind_tests(settings: dict, method: str, correction: str, alpha: float = ALPHA) -> dict:

@@ -9,7 +9,8 @@ from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.explain.agents import check_agents
 from lrprl.runs.config import check_keys
-from lrprl.runs.run import check_explainable, check_output_dir, plain_config
+from lrprl.runs.finding import check_explainable
+from lrprl.runs.run import check_output_dir, plain_config
 
 register()
 

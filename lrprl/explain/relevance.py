@@ -34,18 +34,9 @@ from lrprl.lrp.algorithm import (
 )
 from lrprl.nets.builders import build_actor, build_qvalue, net_options
 from lrprl.runs import checkpoint
+from lrprl.runs.finding import done_runs, find_runs, policy_problem
 from lrprl.runs.mcap_log import read_log, rewrite_log
-from lrprl.runs.run import (
-    CHECKPOINTS,
-    CRITIC,
-    LOG,
-    POLICY,
-    RESULT,
-    done_runs,
-    find_runs,
-    policy_problem,
-    read_result,
-)
+from lrprl.runs.run import CHECKPOINTS, CRITIC, LOG, POLICY, RESULT, read_result
 
 EXPLAIN_SEED_OFFSET = 2_000_029
 

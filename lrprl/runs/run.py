@@ -27,11 +27,10 @@ import os
 import re
 import socket
 import time
-import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from lrprl.envs.setting import Setting, of_config
+from lrprl.envs.setting import of_config
 
 RESULT = "result.json"
 LOG = "run.mcap"
@@ -207,6 +206,23 @@ def check(run_dir, chash: str) -> dict | None:
     return previous
 
 
+def claim(run_dirs: dict, configs: dict, held) -> tuple[dict, list]:
+    """Lock every run directory (one trainer each, :func:`lock`, held by the ``ExitStack``
+    ``held``) and sort the runs into the done (``{key: result}``) and those to train
+    (``[(key, config, hash, dir)]``)."""
+    results, todo = {}, []
+    for key, run_dir in run_dirs.items():
+        run_dir, chash = Path(run_dir), config_hash(configs[key])
+        run_dir.mkdir(parents=True, exist_ok=True)
+        held.enter_context(lock(run_dir))
+        previous = check(run_dir, chash)  # again, now that it is ours
+        if previous and previous.get("status") == "done":
+            results[key] = previous
+        else:
+            todo.append((key, configs[key], chash, run_dir))
+    return results, todo
+
+
 def done_results(job_dir, config: dict, members: list[dict]) -> dict | None:
     """``{run directory: result}`` when every run of the job (``members``,
     :func:`lrprl.runs.config.member_configs`) is done with its own config — nothing to train, told
@@ -219,47 +235,6 @@ def done_results(job_dir, config: dict, members: list[dict]) -> dict | None:
             return None
         results[run_dir] = previous
     return results
-
-
-def launched_config(run_dir) -> dict:
-    """The config Hydra launched in ``run_dir`` (``.hydra/config.yaml``), interpolations resolved
-    (Hydra stores it unresolved, e.g. ``setting: ${ensemble.settings.0}``) where they can be."""
-    from omegaconf import OmegaConf
-
-    config = OmegaConf.load(Path(run_dir) / ".hydra" / "config.yaml")
-    try:
-        return OmegaConf.to_container(config, resolve=True) or {}
-    except Exception:  # an interpolation that needs lrprl's resolvers, not registered here
-        return OmegaConf.to_container(config) or {}
-
-
-def mismatch(run_dir, result: dict) -> str | None:
-    """Why ``result`` does not belong in ``run_dir`` (None if it does), judged by the run's own
-    files: its config hash must be its config's and its checkpoints', and a directory of the
-    layout (``…/<setting tag>/seed<k>``) must be that config's seed and setting. (Not by
-    ``.hydra/``: a launch refused for another config has rewritten it, the run is intact.)"""
-    config = result.get("config") or {}
-    chash = result.get("config_hash")
-    if chash not in (None, config_hash(config)):
-        return "result.json's config hash does not match its config"
-    if checkpoint_hash(run_dir) not in (None, chash):
-        return "result.json and the checkpoints beside it are of different configs"
-    run_dir = Path(run_dir)
-    seed = re.fullmatch(r"seed(\d+)", run_dir.name)
-    if seed and int(seed.group(1)) != config.get("seed"):
-        return f"result.json is seed {config.get('seed')}'s, in a directory of seed {seed.group(1)}"
-    tag = of_config(config).tag if config else None
-    if seed and tag and _is_tag(run_dir.parent.name) and run_dir.parent.name != tag:
-        return f"result.json is the run of setting {tag}, in a directory of {run_dir.parent.name}"
-    return None
-
-
-def _is_tag(name: str) -> bool:
-    try:
-        Setting.from_tag(name)
-    except (ValueError, KeyError, IndexError):
-        return False
-    return True
 
 
 def source_run(config: dict) -> tuple[Path, dict]:
@@ -288,73 +263,6 @@ def source_run(config: dict) -> tuple[Path, dict]:
             f"init_from={source}: it observes without {of_config(theirs)}; adapt a run that sees every entity"
         )
     return source, result
-
-
-def done_runs(paths, skipped: list):
-    """The done runs at or below ``paths`` (:func:`find_runs`), one at a time; each other run found
-    is appended to ``skipped`` with its status (an analysis of the others goes on)."""
-    for run_dir in find_runs(paths):
-        status = (read_result(run_dir) or {}).get("status", "unreadable")
-        if status != "done":
-            skipped.append({"run_dir": str(run_dir), "reason": f"status {status}"})
-            continue
-        yield run_dir
-
-
-def policy_problem(run_dir) -> str | None:
-    """Why a run has no policy to load, told without torch; None where it may load. A run with
-    checkpoints loads its newest readable one; one without needs ``actor.pt``, the zip archive
-    that ``torch.save`` writes: an empty or cut file is not one."""
-    run_dir = Path(run_dir)
-    if "config" not in (read_result(run_dir) or {}):
-        return f"{run_dir / RESULT} has no config (not written by lrprl-train)"
-    if has_checkpoints(run_dir):
-        return None
-    path = run_dir / POLICY
-    if not path.is_file():
-        return f"{run_dir}: no checkpoint and no {POLICY}"
-    size = path.stat().st_size
-    if size == 0 or not zipfile.is_zipfile(path):
-        what = "empty" if size == 0 else f"{size} bytes: truncated, or not a policy of this run"
-        return f"{path} is unreadable ({what})"
-    return None
-
-
-def check_explainable(paths) -> None:
-    """A ``ValueError`` unless some run at or below ``paths`` is done with a policy that may load
-    (:func:`policy_problem`), naming why each run found is not; told without torch: what
-    ``lrprl-explain`` and ``lrprl-faithfulness`` refuse in one line before their heavy imports."""
-    skipped = []
-    for run_dir in done_runs(paths, skipped):
-        problem = policy_problem(run_dir)
-        if not problem:
-            return
-        skipped.append({"run_dir": str(run_dir), "reason": problem})
-    raise ValueError(f"no explainable run under {list(map(str, paths))}: {skipped}")
-
-
-def find_runs(paths) -> list[Path]:
-    """Run directories (holding ``result.json``) at or below each path, sorted."""
-    found = set()
-    for p in map(Path, paths):
-        if (p / RESULT).is_file():
-            found.add(p)
-        elif p.is_dir():
-            found.update(r.parent for r in p.rglob(RESULT))
-        else:
-            raise FileNotFoundError(f"{p}: no such run or sweep directory")
-    return sorted(found)
-
-
-def started_runs(root: Path) -> list[Path]:
-    """Run directories Hydra created below ``root`` that never wrote a ``result.json`` (killed,
-    or failed before training): those whose ``.hydra/config.yaml`` is a training config."""
-    out = []
-    for cfg_path in sorted(Path(root).rglob(".hydra/config.yaml")):
-        run_dir = cfg_path.parent.parent
-        if not (run_dir / RESULT).is_file():
-            out.append(run_dir)
-    return out
 
 
 def check_output_dir(path, option: str) -> Path:

@@ -24,20 +24,18 @@ from itertools import groupby
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
-from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
-from lrprl.nets.builders import critic_kind
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.runs import run
 from lrprl.runs.config import check_runs, check_train, member_config, member_configs, resolve_device
 from lrprl.runs.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.evaluation import BatchedEvaluation
-from lrprl.sac.loss import LOSSES, METRICS, StackedSACLoss
+from lrprl.sac.loss import LOSSES, METRICS
 from lrprl.sac.member import Member, open_member
-from lrprl.sac.member_state import export_policy, load_member_sac, load_moments, member_state
+from lrprl.sac.member_state import export_policy, member_state
+from lrprl.sac.stack import Stack
 
 
 class DivergedError(FloatingPointError):
@@ -83,7 +81,7 @@ def _train(base: dict, configs: dict, run_dirs: dict, on_eval_of) -> dict:
         run.check(Path(run_dirs[key]), run.config_hash(config))
     keys = obs_keys_of(base["net"]["kind"])
     with Deferred() as preemption, ExitStack() as held:
-        results, todo = _claim(run_dirs, configs, held)
+        results, todo = run.claim(run_dirs, configs, held)
         members, errors = [], []
         for key, config, chash, run_dir in todo:  # one that cannot start fails alone
             try:
@@ -106,57 +104,6 @@ def _train(base: dict, configs: dict, run_dirs: dict, on_eval_of) -> dict:
     if errors:  # the job fails as a lone run would, after its other members have trained
         raise errors[0]
     return {key: results[key] for key in run_dirs}
-
-
-def _claim(run_dirs: dict, configs: dict, held: ExitStack) -> tuple[dict, list]:
-    """Lock every run directory (one trainer each, :func:`lrprl.runs.run.lock`) and sort the runs into
-    the done (``{key: result}``) and those to train (``[(key, config, hash, dir)]``)."""
-    results, todo = {}, []
-    for key, run_dir in run_dirs.items():
-        run_dir, chash = Path(run_dir), run.config_hash(configs[key])
-        run_dir.mkdir(parents=True, exist_ok=True)
-        held.enter_context(run.lock(run_dir))
-        previous = run.check(run_dir, chash)  # again, now that it is ours
-        if previous and previous.get("status") == "done":
-            results[key] = previous
-        else:
-            todo.append((key, configs[key], chash, run_dir))
-    return results, todo
-
-
-class Stack:
-    """The members' SAC state stacked: the loss, its ``SoftUpdate`` and one Adam."""
-
-    def __init__(self, members: list[Member], keys, states: list[dict | None]):
-        config = members[0].config
-        sac = config["sac"]
-        self.n_actions = n_actions = members[0].env.action_spec.shape[-1]
-        spec = members[0].env.action_spec.space
-        if not (torch.all(spec.low == -1) and torch.all(spec.high == 1)):
-            raise ValueError("the policies' actions must lie in [-1, 1] (TanhNormal without rescaling)")
-        self.loss = StackedSACLoss(
-            [m.policy_net for m in members],
-            [m.qvalues for m in members],
-            keys,
-            q_keys=obs_keys_of(critic_kind(config["net"])),
-            alpha_init=sac["alpha_init"],
-            target_entropy=-n_actions if sac.get("target_entropy") is None else sac["target_entropy"],  # −|A|
-            precision=sac["precision"],
-        ).make_value_estimator(gamma=sac["gamma"])
-        self.target = SoftUpdate(self.loss, tau=sac["tau"])
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=sac["lr"], foreach=True)
-        for k, state in enumerate(states):
-            if state is not None:
-                load_member_sac(self.loss, k, state["sac"])
-        load_moments(self.optimizer, [(s or {}).get("optimizer") or {} for s in states])
-
-    def step(self, out) -> None:
-        """One Adam step on the members' summed losses, then the soft target update."""
-        total = sum(out[key] for key in LOSSES).sum()
-        self.optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        self.optimizer.step()
-        self.target.step()
 
 
 def train_together(members: list[Member], keys, device, preemption=None) -> None:
@@ -250,39 +197,12 @@ class Trainer:
             m.store(batch.reshape(-1), self.stack.loss.batch_keys)
         return before
 
-    def sample(self) -> TensorDict:
-        """Every member's batch ``[K, B]`` with its draws ε' (``("next", "noise")``) and ε
-        (``noise``), from its own generator in the order ``SACLoss`` draws them — the batch
-        indices (as TorchRL's ``RandomSampler``: ``randint(len(buffer), (B,))``), ε', ε — so a
-        member draws what its lone run draws. The rows are gathered from the members' storages
-        directly, one ``index_select`` per key (what ``buffer.sample()`` returns, without its
-        per-call TensorDict work)."""
-        size, n_actions = self.config["sac"]["batch_size"], self.stack.n_actions
-        keys = self.stack.loss.batch_keys
-        columns = [[] for _ in keys]
-        noises = ([], [])
-        for m in self.members:
-            storage = m.buffer.storage
-            index = torch.randint(0, len(storage), (size,), generator=m.generator)
-            for noise in noises:
-                noise.append(torch.randn(size, n_actions, generator=m.generator))
-            # pinned: torchrl 0.15.0 — LazyTensorStorage holds its rows as the TensorDict ``_storage``;
-            # its columns indexed directly, the hot path (tests/test_pins.py)
-            data, index = storage._storage, index.to(storage.device)
-            for column, key in zip(columns, keys):
-                column.append(data.get(key).index_select(0, index))
-        batch = TensorDict({}, batch_size=[len(self.members), size], device=self.device)
-        for key, column in zip(keys, columns):
-            batch.set(key, torch.stack(column).to(self.device))
-        batch.set(("next", "noise"), torch.stack(noises[0]).to(self.device))
-        return batch.set("noise", torch.stack(noises[1]).to(self.device))
-
     def update(self, n: int) -> None:
         """``n`` stacked SAC steps. A member whose loss is not finite is finished ``diverged``
         (its last checkpoint kept) and leaves; its mates take the same step in a stack without
         it, as they would have with it."""
         for _ in range(n):
-            batch = self.sample()
+            batch = self.stack.sample(self.members, self.device)
             out = self.stack.loss(batch)
             bad = ~torch.isfinite(sum(out[key] for key in LOSSES))
             if bad.any():
