@@ -9,7 +9,8 @@ import torch
 from helpers import assert_png_shows, config, run_app
 
 from lrprl.analysis.figures import heatmap_figure, importance_figure, importance_over_training_figure
-from lrprl.explain.relevance import during_training, figure_title, load_critics, load_policy
+from lrprl.explain.relevance import during_training, load_critics, load_policy
+from lrprl.explain.relevance_files import figure_title
 from lrprl.runs import checkpoint
 from lrprl.runs.finding import find_runs
 from lrprl.runs.mcap_log import read_log

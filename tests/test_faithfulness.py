@@ -13,7 +13,8 @@ from torch import nn
 
 from lrprl.analysis.faithfulness_report import faithfulness_figure, summarise
 from lrprl.envs import EnvOptions, make_env
-from lrprl.explain.faithfulness import PairedEpisodes, agent_faithfulness, aopc, write
+from lrprl.explain.faithfulness import agent_faithfulness, write
+from lrprl.explain.perturbation import PairedEpisodes, aopc
 from lrprl.explain.relevance import load_policy
 
 ROOT = Path(__file__).resolve().parents[1]

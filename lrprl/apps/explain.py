@@ -31,7 +31,8 @@ def main(cfg) -> None:
     import torch
 
     from lrprl.analysis.heatmap_reading import describe, describe_counts
-    from lrprl.explain.relevance import explain, importance_over_training
+    from lrprl.explain.relevance import explain
+    from lrprl.explain.relevance_files import importance_over_training
     from lrprl.lrp import make_rule
     from lrprl.runs.checkpoint import CheckpointError
 

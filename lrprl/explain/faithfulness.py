@@ -31,17 +31,20 @@ matters for the reference methods, whose contributions change sign around a mean
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import torch
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from lrprl.analysis.stats import mean_ci
-from lrprl.envs import EnvOptions, snapshot
-from lrprl.envs.entities import EntityGraph
-from lrprl.envs.factory import batch_envs, make_gym_env
-from lrprl.explain.attribution import CRITIC_METHODS, METHODS, FlatPolicy, attribute
+from lrprl.explain.attribution import CRITIC_METHODS, METHODS, attribute
+from lrprl.explain.perturbation import (
+    PairedEpisodes,
+    action_change,
+    action_deletion_curves,
+    aopc,
+    deletion_curves,
+    masks,
+    paired_drop,
+)
 from lrprl.lrp.algorithm import entity_importance
 
 REFERENCES = ("zero", "mean")
@@ -55,96 +58,6 @@ def importance(r: torch.Tensor, score: str) -> np.ndarray:
         return entity_importance(r.mean(0)).numpy()
     v = r.abs().mean((0, 1))
     return (v / v.max() if v.max() > 0 else v).numpy()
-
-
-class PairedEpisodes:
-    """Batched deterministic episodes of one agent under many input perturbations.
-
-    A pool of ``pool`` copies of the agent's env, stepped as one batched env
-    (:func:`~lrprl.envs.factory.batch_envs`); row r runs the condition ``mask[r]`` (the observation
-    dims it replaces by ``value``) on episode seed ``seeds[r]``: each row's gymnasium env is reset
-    with that seed before the batch starts, so rows with one seed share a goal and a start. A row
-    contributes its first episode; rows that end early step on unrecorded until the last ends.
-    """
-
-    def __init__(self, actor, config: dict, pool: int = 64):
-        self.actor, self.options = actor, EnvOptions.of_config(config)
-        self.env = batch_envs([make_gym_env(self.options) for _ in range(pool)], [self.options] * pool)
-        self.graph: EntityGraph = self.env.entity_graph
-        self.flat = FlatPolicy(actor, self.graph)
-        self.dtype = next(actor.parameters()).dtype
-        self.pool = pool
-
-    def close(self):
-        self.env.close()
-
-    @torch.no_grad()
-    def run(self, masks: torch.Tensor, values: torch.Tensor, seeds, record: bool = False):
-        """Returns ``[M, N]`` (and successes, NaN without a goal) of conditions ``masks`` ``[M, D]``
-        (with ``values`` ``[M, D]``) on episode ``seeds`` ``[N]``; with ``record``, also each row's
-        visited states ``[T_r, D]`` in row order (condition-major)."""
-        rows = [(m, j) for m in range(len(masks)) for j in range(len(seeds))]
-        returns, success, states = torch.zeros(len(rows)), torch.full((len(rows),), math.nan), []
-        for start in range(0, len(rows), self.pool):
-            chunk = rows[start : start + self.pool]
-            g, s, st = self._batch([masks[m] for m, _ in chunk], [values[m] for m, _ in chunk],
-                                   [int(seeds[j]) for _, j in chunk], record)  # fmt: skip
-            returns[start : start + len(chunk)], success[start : start + len(chunk)] = g, s
-            states += st
-        shape = (len(masks), len(seeds))
-        out = returns.reshape(shape).numpy(), success.reshape(shape).numpy()
-        return (*out, states) if record else out
-
-    def _batch(self, masks, values, seeds, record):
-        n, pool = len(masks), self.pool
-        pad = pool - n  # idle rows run the first condition, unrecorded
-        mask = torch.stack(masks + [masks[0]] * pad)
-        value = torch.stack(values + [values[0]] * pad).to(self.dtype)
-        for env, seed in zip(snapshot.gym_env(self.env).envs, seeds + [seeds[0]] * pad):
-            env.reset(seed=seed)  # the TorchRL reset below draws the episode from this state
-        td = self.env.reset()
-        ended = torch.zeros(pool, dtype=torch.bool)
-        returns, success, visited = torch.zeros(pool), torch.full((pool,), math.nan), []
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            while not bool(ended[:n].all()):
-                obs = td["observation"].to(self.dtype)
-                if record:
-                    visited.append((obs.clone(), ~ended))
-                seen = torch.where(mask, value, obs)
-                td.set("action", self.actor(self.flat.inputs(seen))["action"].to(td["observation"].dtype))
-                td, following = self.env.step_and_maybe_reset(td)
-                done = td["next", "done"].reshape(-1) & ~ended
-                returns[done] = td["next", "episode_reward"].reshape(-1)[done]
-                if "is_success" in td["next"].keys():
-                    success[done] = td["next", "is_success"].reshape(-1)[done].float()
-                ended |= done
-                td = following
-        states = []
-        if record:
-            obs, alive = torch.stack([v[0] for v in visited], 1), torch.stack([v[1] for v in visited], 1)
-            states = [obs[r][alive[r]] for r in range(n)]
-        return returns[:n], success[:n], states
-
-
-def _masks(graph: EntityGraph, groups) -> torch.Tensor:
-    """``[M, D]``: for each group of entities, the observation dims it replaces."""
-    mask = torch.zeros(len(groups), graph.obs_dim, dtype=torch.bool)
-    for m, group in enumerate(groups):
-        for e in group:
-            mask[m, list(graph.obs_indices[e])] = True
-    return mask
-
-
-def _paired_drop(base: np.ndarray, perturbed: np.ndarray) -> dict:
-    """Mean paired drop ``G − G̃`` over episodes with its 95 % CI."""
-    m, low, high = mean_ci(base - perturbed)
-    return {"drop": m, "ci_low": low, "ci_high": high, "return": float(np.mean(perturbed))}
-
-
-def aopc(curve) -> float:
-    """``1/(C+1) Σ_k (G_0 − G_k)`` of a deletion curve ``[G_0, …, G_C]``."""
-    curve = np.asarray(curve, float)
-    return float(np.mean(curve[0] - curve))
 
 
 def agent_faithfulness(
@@ -165,7 +78,7 @@ def agent_faithfulness(
     methods = list(methods) + (list(CRITIC_METHODS) if critics is not None else [])
     episodes_ = PairedEpisodes(actor, config, pool)
     graph, entities = episodes_.graph, list(episodes_.graph.entities)
-    C, D = len(entities), graph.obs_dim
+    D = graph.obs_dim
     seeds = config["seed"] + FAITHFULNESS_SEED_OFFSET + np.arange(episodes)
     none = torch.zeros(1, D, dtype=torch.bool)
     base, base_success, states = episodes_.run(none, torch.zeros(1, D), seeds, record=True)
@@ -184,85 +97,61 @@ def agent_faithfulness(
     explained = states[torch.linspace(0, len(states) - 1, min(max_states, len(states))).long()]
     rng = np.random.default_rng(seed)
     for ref in references:
-        value = reference_values[ref]
-        singles = _masks(graph, [[e] for e in entities])
-        g, _ = episodes_.run(singles, value.expand(C, D), seeds)
-        drops = [_paired_drop(base[0], g[c]) for c in range(C)]
-        action_change = _action_change(episodes_, states, singles, value)
+        measured = Measured(episodes_, seeds, base[0], states, explained, reference_values[ref])
+        out["references"][ref] = measured.all(
+            methods, critics, [list(rng.permutation(len(entities))) for _ in range(random_orders)]
+        )
+    episodes_.close()
+    return out
+
+
+class Measured:
+    """One agent's measurements against one reference ``value``: the single-entity drops, the
+    action's change, every method's importance, and the deletion curves of their orders."""
+
+    def __init__(self, episodes_: PairedEpisodes, seeds, base, states, explained, value):
+        self.episodes, self.seeds, self.base, self.value = episodes_, seeds, base, value
+        self.states, self.explained, self.graph = states, explained, episodes_.graph
+
+    def all(self, methods, critics, randoms) -> dict:
+        graph, value, entities = self.graph, self.value, list(self.graph.entities)
+        C, D = len(entities), graph.obs_dim
+        singles = masks(graph, [[e] for e in entities])
+        g, _ = self.episodes.run(singles, value.expand(C, D), self.seeds)
         scores = {}
         for method in methods:
-            r = attribute(method, actor, graph, explained, value, critics)
+            r = attribute(method, self.episodes.actor, graph, self.explained, value, critics)
             scores[method] = {s: importance(r, s).tolist() for s in SCORES}
+        return {
+            "value": value.tolist(),
+            "single": dict(zip(entities, [paired_drop(self.base, g[c]) for c in range(C)])),
+            "action_change": action_change(self.episodes, self.states, singles, value),
+            "importance": scores,
+            "deletion": self.deletion(scores, randoms),
+        }
+
+    def deletion(self, scores: dict, randoms: list) -> dict:
+        """The deletion curves of every method's order (most important first) and of ``randoms``."""
+        entities = self.graph.entities
         orders = {
             f"{m}/{s}": list(np.argsort(-np.asarray(v[s]), kind="stable"))
             for m, v in scores.items()
             for s in SCORES
         }
-        randoms = [list(rng.permutation(C)) for _ in range(random_orders)]
         every = list(orders.values()) + randoms
-        curves = _deletion_curves(episodes_, graph, value, seeds, base[0], every)
-        action_curves = _action_deletion_curves(episodes_, graph, explained, value, every)
-        out["references"][ref] = {
-            "value": value.tolist(),
-            "single": dict(zip(entities, drops)),
-            "action_change": action_change,
-            "importance": scores,
-            "deletion": {
-                "orders": {k: [entities[c] for c in o] for k, o in orders.items()},
-                "curves": {k: c for k, c in zip(orders, curves)},
-                "aopc": {k: aopc(c) for k, c in zip(orders, curves)},
-                "random_curves": curves[len(orders) :],
-                "random_aopc": [aopc(c) for c in curves[len(orders) :]],
-                "action_curves": {k: c for k, c in zip(orders, action_curves)},
-                "action_aopc": {k: -aopc(c) for k, c in zip(orders, action_curves)},
-                "random_action_aopc": [-aopc(c) for c in action_curves[len(orders) :]],
-            },
+        curves = deletion_curves(self.episodes, self.graph, self.value, self.seeds, self.base, every)
+        action_curves = action_deletion_curves(self.episodes, self.graph, self.explained, self.value, every)
+        n = len(orders)
+        return {
+            "orders": {k: [entities[c] for c in o] for k, o in orders.items()},
+            "curves": dict(zip(orders, curves)),
+            "aopc": {k: aopc(c) for k, c in zip(orders, curves)},
+            "random_curves": curves[n:],
+            "random_aopc": [aopc(c) for c in curves[n:]],
+            "action_curves": dict(zip(orders, action_curves)),
+            "action_aopc": {k: -aopc(c) for k, c in zip(orders, action_curves)},
+            "random_action_aopc": [-aopc(c) for c in action_curves[n:]],
         }
-    episodes_.close()
-    return out
-
-
-@torch.no_grad()
-def _action_change(episodes_: PairedEpisodes, states, masks, value) -> dict:
-    """``[h, C]`` mean ``|Δ tanh μ_i|`` over the unperturbed states when entity c is replaced,
-    and per entity the mean Euclidean norm of the action change."""
-    actor, flat = episodes_.actor, episodes_.flat
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        a = actor(flat.inputs(states))["action"]
-        changes = [actor(flat.inputs(torch.where(m, value, states)))["action"] - a for m in masks]
-    delta = torch.stack(changes, -1)  # [T, h, C]
-    return {"matrix": delta.abs().mean(0).tolist(), "norm": delta.norm(dim=1).mean(0).tolist()}
-
-
-@torch.no_grad()
-def _action_deletion_curves(episodes_: PairedEpisodes, graph, states, value, orders) -> list[list[float]]:
-    """``[0, |Δa|_1, …, |Δa|_C]`` for each order: the mean norm of the deterministic action's
-    change on ``states`` with the first k entities replaced (no rollout: the agent's own states)."""
-    actor, flat, entities = episodes_.actor, episodes_.flat, graph.entities
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        a = actor(flat.inputs(states))["action"]
-        change = {}
-        for o in orders:
-            for k in range(1, len(entities) + 1):
-                key = tuple(sorted(o[:k]))
-                if key not in change:
-                    mask = _masks(graph, [[entities[c] for c in key]])[0]
-                    seen = torch.where(mask, value, states)
-                    change[key] = float((actor(flat.inputs(seen))["action"] - a).norm(dim=-1).mean())
-    return [[0.0] + [change[tuple(sorted(o[:k]))] for k in range(1, len(entities) + 1)] for o in orders]
-
-
-def _deletion_curves(episodes_: PairedEpisodes, graph, value, seeds, base, orders) -> list[list[float]]:
-    """``[G_0, …, G_C]`` for each order, every distinct prefix rolled out once."""
-    entities = graph.entities
-    prefixes = sorted({tuple(sorted(o[:k])) for o in orders for k in range(1, len(entities) + 1)})
-    g, _ = episodes_.run(_masks(graph, [[entities[c] for c in p] for p in prefixes]),
-                         value.expand(len(prefixes), -1), seeds)  # fmt: skip
-    mean = {p: float(g[i].mean()) for i, p in enumerate(prefixes)}
-    return [
-        [float(base.mean())] + [mean[tuple(sorted(o[:k]))] for k in range(1, len(entities) + 1)]
-        for o in orders
-    ]
 
 
 def faithfulness(
