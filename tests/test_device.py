@@ -10,7 +10,7 @@ import torch
 from helpers import config
 
 from lrprl.nets.builders import obs_keys
-from lrprl.runs.config import resolve_device
+from lrprl.runs.checks import resolve_device
 from lrprl.runs.run import config_hash, plain_config
 from lrprl.sac.loop import Trainer
 from lrprl.sac.loss import batch_keys

@@ -176,7 +176,7 @@ def test_out_of_range_values_are_refused(key, value, message):
     from hydra import compose, initialize_config_dir
 
     from lrprl.apps.train import CONF_DIR
-    from lrprl.runs.config import check_train
+    from lrprl.runs.checks import check_train
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         good = run.plain_config(compose("train", overrides=["budget=smoke"]))

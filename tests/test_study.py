@@ -13,7 +13,8 @@ from hydra import compose, initialize_config_dir
 
 from lrprl.analysis.report import report
 from lrprl.apps.train import CONF_DIR
-from lrprl.runs.config import check_job, member_configs
+from lrprl.runs.checks import check_job
+from lrprl.runs.config import member_configs
 from lrprl.runs.run import config_hash, plain_config
 from lrprl.runs.sweep import job_overrides
 

@@ -8,7 +8,7 @@ from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import FaithfulnessConfig, faithfulness_dir
 from lrprl.apps.train import CONF_DIR
 from lrprl.explain.agents import check_agents
-from lrprl.runs.config import check_keys
+from lrprl.runs.checks import check_keys
 from lrprl.runs.finding import check_explainable
 from lrprl.runs.run import check_output_dir, plain_config
 

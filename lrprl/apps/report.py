@@ -8,7 +8,7 @@ from lrprl.analysis.collect import reportable
 from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import ReportConfig, report_dir
 from lrprl.apps.train import CONF_DIR
-from lrprl.runs.config import check_keys
+from lrprl.runs.checks import check_keys
 from lrprl.runs.run import check_output_dir, plain_config
 
 register()

@@ -18,7 +18,7 @@ from lrprl.apps import one_line_errors, register
 from lrprl.apps.schemas import VideoConfig  # noqa: E402
 from lrprl.apps.train import CONF_DIR  # noqa: E402
 from lrprl.explain.agents import check_agents  # noqa: E402
-from lrprl.runs.config import check_keys  # noqa: E402
+from lrprl.runs.checks import check_keys  # noqa: E402
 from lrprl.runs.finding import policy_problem  # noqa: E402
 from lrprl.runs.run import check_output_dir, plain_config, read_result  # noqa: E402
 

@@ -4,7 +4,7 @@
 A multirun: Hydra composes a job's config only when the launcher reaches it, so a misspelt
 entity in the last of 420 jobs would surface hours in. :class:`ValidateLaunch` expands the sweep
 the way the basic sweeper does, composes each distinct job config (seeds dropped: they cannot
-make a name invalid) and checks it (:func:`lrprl.runs.config.check_job`), and checks that a SLURM
+make a name invalid) and checks it (:func:`lrprl.runs.checks.check_job`), and checks that a SLURM
 launcher has a cluster to submit to; any error stops the multirun (exit status 1) with every
 message before a job is launched or a file written.
 
@@ -73,7 +73,7 @@ def job_config(config) -> dict:
 
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
-        from lrprl.runs.config import check_device, check_job
+        from lrprl.runs.checks import check_device, check_job
         from lrprl.runs.run import RunDirConflict, check, check_output_dir, config_hash, member_dirs
 
         try:
@@ -89,7 +89,7 @@ class ValidateLaunch(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.runs.config import check_job
+        from lrprl.runs.checks import check_job
         from lrprl.runs.run import check_output_dir, plain_config
 
         try:

@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from lrprl.nets.builders import obs_keys as obs_keys_of
 from lrprl.runs import run
-from lrprl.runs.config import check_runs, check_train, member_config, member_configs, resolve_device
+from lrprl.runs.checks import check_runs, check_train, resolve_device
+from lrprl.runs.config import member_config, member_configs
 from lrprl.runs.preemption import Deferred
 from lrprl.sac.collection import BatchedCollection
 from lrprl.sac.evaluation import BatchedEvaluation
