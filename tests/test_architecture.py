@@ -134,3 +134,19 @@ def test_the_entity_graphs_do_not_depend_on_the_hash_seed():
         seen.append(json.loads(out.stdout))
     assert seen[0] == seen[1] == seen[2]
     assert len(seen[0]) >= 6 and all(len(g[0]) > 1 for g in seen[0].values())
+
+
+def test_modules_and_functions_stay_small():
+    """A module does one job (≤ 300 lines), a function one step (≤ 50 lines)."""
+    big = []
+    for name, path in modules():
+        source = path.read_text()
+        if source.count("\n") > 300:
+            big.append(f"{name}: {source.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(source)):
+            if (
+                isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                and node.end_lineno - node.lineno >= 50
+            ):
+                big.append(f"{name}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert not big, "\n".join(big)

@@ -124,21 +124,21 @@ def section(
     md += _substitution(summary, entities, "entity_importance")
     md += ["", "Which of its joints the policy drives (joint importance: each action's relevance):", ""]
     md += _substitution(summary, actions, "joint_importance")
-    faith = summary["faithfulness"]
-    md.append("")
-    if "spearman" in faith:
-        md.append(
-            f"Faithfulness under faults: Spearman ρ between a joint's importance before the fault ({faith['source']}) and the "
-            f"immediate drop when it breaks = {fmt(faith['spearman'])} (95 % bootstrap CI [{fmt(faith['ci_low'])}, "
-            f"{fmt(faith['ci_high'])}], permutation p = {fmt(faith['spearman_permutation_p'])}, n = {faith['n']}), "
-            f"Kendall τ = {fmt(faith['kendall'])}."
-        )
-    else:
-        md.append(
-            f"Faithfulness under faults: needs ≥ 3 broken joints with a healthy importance ({faith['source']})."
-        )
+    md += ["", _faithfulness_line(summary["faithfulness"], fmt)]
     md += [""] + [f"![adaptation]({name})" for name in figure_names] + [""]
     return md
+
+
+def _faithfulness_line(faith: dict, fmt) -> str:
+    """Does a joint's importance before the fault predict what breaking it costs at once?"""
+    if "spearman" not in faith:
+        return f"Faithfulness under faults: needs ≥ 3 broken joints with a healthy importance ({faith['source']})."
+    return (
+        f"Faithfulness under faults: Spearman ρ between a joint's importance before the fault ({faith['source']}) and the "
+        f"immediate drop when it breaks = {fmt(faith['spearman'])} (95 % bootstrap CI [{fmt(faith['ci_low'])}, "
+        f"{fmt(faith['ci_high'])}], permutation p = {fmt(faith['spearman_permutation_p'])}, n = {faith['n']}), "
+        f"Kendall τ = {fmt(faith['kendall'])}."
+    )
 
 
 def _substitution(summary: dict, names: list[str], key: str) -> list[str]:

@@ -224,39 +224,45 @@ def section(summary: dict, figures: dict[str, str]) -> list[str]:
         "",
     ]
     for ref, s in summary["references"].items():
-        md += [f"### Reference: {ref}", "", f"![faithfulness]({figures[ref]})", ""]
-        md += [
-            "| entity | return drop [CI] | agents | \\|Δa\\| | LRP-ε importance |",
-            "|---|---|---|---|---|",
-        ]
-        paper = s["methods"].get(PAPER, {}).get("importance")
-        for c, e in enumerate(entities):
-            row = s["single"][e]
-            imp = _f(paper[c]) if paper else "—"
-            md.append(
-                f"| {e} | {_cell(row)} | {row['agents_dropping']}/{n} | {_f(row['action_change'], 3)} | {imp} |"
-            )
-        md += [
-            "",
-            "Each method's entity importance (on the same states) against the drops: rank "
-            "faithfulness, Spearman's ρ on the seed means [paired bootstrap CI] and its permutation p, "
-            "and its mean over agents [t CI]; magnitude faithfulness, the mean gap between the "
-            "normalised importance and the normalised drop [bootstrap CI] (permutation p: a gap as "
-            "small under random pairings); ρ with |Δa|; deletion (entities replaced cumulatively, "
-            "most important first), the AOPC of the return and of |Δa| above random orders' "
-            f"(return: {_cell(s['random_aopc'])}; |Δa|: {_cell(s['random_action_aopc'], 3)}), mean "
-            "over agents [bootstrap CI], p against one random order per agent. 'meets': ρ ≥ 0.85 "
-            "with the CI's lower bound > 0.5 and gap ≤ 0.15, against the return drop / against |Δa|.",
-            "",
-            "| method / score | ρ seed means | ρ agents | gap | ρ with \\|Δa\\| | gap with \\|Δa\\| | AOPC return − random | AOPC \\|Δa\\| − random | meets |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        yes = {True: "yes", False: "no"}
-        for key, m in s["methods"].items():
-            md.append(
-                f"| {key} | {_rank(m['rank'])} | {_cell(m['rho_agents'])} | {_gap(m['gap'])} "
-                f"| {_rank(m['rank_action'])} | {_gap(m['gap_action'])} | {_excess(m['excess'])} "
-                f"| {_excess(m['action_excess'], 3)} | {yes[meets_target(m)]} / {yes[meets_target(m, 'action')]} |"
-            )
-        md.append("")
+        md += _reference_section(ref, s, figures[ref], entities, n)
+    return md
+
+
+def _reference_section(ref: str, s: dict, figure: str, entities: list[str], n: int) -> list[str]:
+    """One reference's part: the entities' drops, then the methods' table."""
+    md = [f"### Reference: {ref}", "", f"![faithfulness]({figure})", ""]
+    md += [
+        "| entity | return drop [CI] | agents | \\|Δa\\| | LRP-ε importance |",
+        "|---|---|---|---|---|",
+    ]
+    paper = s["methods"].get(PAPER, {}).get("importance")
+    for c, e in enumerate(entities):
+        row = s["single"][e]
+        imp = _f(paper[c]) if paper else "—"
+        md.append(
+            f"| {e} | {_cell(row)} | {row['agents_dropping']}/{n} | {_f(row['action_change'], 3)} | {imp} |"
+        )
+    md += [
+        "",
+        "Each method's entity importance (on the same states) against the drops: rank "
+        "faithfulness, Spearman's ρ on the seed means [paired bootstrap CI] and its permutation p, "
+        "and its mean over agents [t CI]; magnitude faithfulness, the mean gap between the "
+        "normalised importance and the normalised drop [bootstrap CI] (permutation p: a gap as "
+        "small under random pairings); ρ with |Δa|; deletion (entities replaced cumulatively, "
+        "most important first), the AOPC of the return and of |Δa| above random orders' "
+        f"(return: {_cell(s['random_aopc'])}; |Δa|: {_cell(s['random_action_aopc'], 3)}), mean "
+        "over agents [bootstrap CI], p against one random order per agent. 'meets': ρ ≥ 0.85 "
+        "with the CI's lower bound > 0.5 and gap ≤ 0.15, against the return drop / against |Δa|.",
+        "",
+        "| method / score | ρ seed means | ρ agents | gap | ρ with \\|Δa\\| | gap with \\|Δa\\| | AOPC return − random | AOPC \\|Δa\\| − random | meets |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    yes = {True: "yes", False: "no"}
+    for key, m in s["methods"].items():
+        md.append(
+            f"| {key} | {_rank(m['rank'])} | {_cell(m['rho_agents'])} | {_gap(m['gap'])} "
+            f"| {_rank(m['rank_action'])} | {_gap(m['gap_action'])} | {_excess(m['excess'])} "
+            f"| {_excess(m['action_excess'], 3)} | {yes[meets_target(m)]} / {yes[meets_target(m, 'action')]} |"
+        )
+    md.append("")
     return md

@@ -115,6 +115,15 @@ def faithfulness(summary: dict, relevance: dict | None) -> dict:
     return out
 
 
+def _settings_line(sweeps, rows, method: str, correction: str, alpha: float) -> str:
+    return (
+        f"Sweeps: {', '.join(map(str, sweeps))}. Runs: {len(rows)} "
+        f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}; p-values adjusted per family "
+        f"({correction}: {CORRECTION_NAMES[correction]}), significance at adjusted p ≤ {alpha}; "
+        f"no test below {stats.MIN_N} seeds per group."
+    )
+
+
 def report(
     sweeps,
     out: Path,
@@ -137,29 +146,22 @@ def report(
     groups: dict[tuple, list] = defaultdict(list)
     for r in rows:
         groups[(r.get("env", "?"), r.get("net", "?"))].append(r)
-    md = [
-        "# lrprl report",
-        "",
-        f"Sweeps: {', '.join(map(str, sweeps))}. Runs: {len(rows)} "
-        f"({sum(r['status'] == 'done' for r in rows)} done). Test: {method}; p-values adjusted per family "
-        f"({correction}: {CORRECTION_NAMES[correction]}), significance at adjusted p ≤ {alpha}; "
-        f"no test below {stats.MIN_N} seeds per group.",
-        "",
-    ]
+    md = ["# lrprl report", "", _settings_line(sweeps, rows, method, correction, alpha), ""]
     if relevance is not None:
         md += explanation_section(relevance, relevance_path, out)
     full = {}
     for (env, net), group in sorted(groups.items()):
         if any(r.get("init_from") for r in group):  # an adaptation sweep
-            full[f"{env}_{net}_adaptation"], section = _adaptation(
-                group, relevance, env, net, out, correction, alpha
+            key, (summary, section) = (
+                f"{env}_{net}_adaptation",
+                _adaptation(group, relevance, env, net, out, correction, alpha),
             )
-            md += section
-            continue
-        full[f"{env}_{net}"], section = _evaluation(
-            group, relevance, env, net, out, method, correction, alpha
-        )
-        md += section
+        else:
+            key, (summary, section) = (
+                f"{env}_{net}",
+                _evaluation(group, relevance, env, net, out, method, correction, alpha),
+            )
+        full[key], md = summary, md + section
     for summary in test_time:  # figures named per env and net: two sections do not overwrite each other
         tag = f"{env_folder(summary['env'])}_{summary['net']}"
         names = faithfulness_report.figures(summary, out, f"{summary['env']} {summary['net'].upper()}", tag)

@@ -30,7 +30,6 @@ def main(cfg) -> None:
             check_explainable(cfg.runs)  # a run found, done, with a policy: still before torch
     import torch
 
-    from lrprl.analysis.heatmap_reading import describe, describe_counts
     from lrprl.explain.relevance import explain
     from lrprl.explain.relevance_files import importance_over_training
     from lrprl.lrp import make_rule
@@ -52,6 +51,23 @@ def main(cfg) -> None:
             list(cfg.agents),
             cfg.robot,
         )
+    summarise(report)
+    if cfg.training and importance_over_training(list(cfg.runs), out):
+        print(f"  importance over training -> {out / 'importance_over_training.png'}")
+    print(
+        f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png"
+        + (", heatmap_seeds.png" if len(report["per_run"]) > 1 else "")
+    )
+
+
+if __name__ == "__main__":
+    main()
+
+
+def summarise(report: dict) -> None:
+    """The console's summary of an explanation: the runs, the importances, the heatmap's readings."""
+    from lrprl.analysis.heatmap_reading import describe, describe_counts
+
     print(
         f"explained {len(report['per_run'])} run(s) of {report['env']} ({report['net']}); skipped {len(report['skipped'])}"
     )
@@ -69,13 +85,3 @@ def main(cfg) -> None:
     if report["seed_agreement"]["agents"] > 1:
         for line in describe_counts(report["seed_agreement"]):  # and how many seeds show each
             print(f"  seeds: {line}")
-    if cfg.training and importance_over_training(list(cfg.runs), out):
-        print(f"  importance over training -> {out / 'importance_over_training.png'}")
-    print(
-        f"-> {out}/relevance.json, relevance.npz, heatmap.png, importance.png"
-        + (", heatmap_seeds.png" if len(report["per_run"]) > 1 else "")
-    )
-
-
-if __name__ == "__main__":
-    main()

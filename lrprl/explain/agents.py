@@ -96,8 +96,6 @@ def load_agent(spec: str, env: str, include_rootx: bool = False):
 
 def _sb3(path: str):
     """``(mean network, squash, kind, (obs size, action size))`` of an SB3 model zip."""
-    from torch import nn
-
     try:
         import stable_baselines3 as sb3
         from stable_baselines3.common.save_util import load_from_zip_file
@@ -130,7 +128,14 @@ def _sb3(path: str):
         raise ValueError(
             f"agent {path}: observation shape {obs}, action shape {act}; lrprl explains flat Box spaces"
         )
+    net, squash = _mean_network(path, kind, policy)
+    return net.float(), squash, f"sb3-{kind}", (obs[0], act[0])
+
+
+def _mean_network(path: str, kind: str, policy):
+    """The pre-squash mean of an SB3 policy of ``kind`` and its squash (``tanh`` | ``clip``)."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
+    from torch import nn
 
     extractor = policy.actor.features_extractor if kind in ("sac", "td3") else policy.pi_features_extractor
     if not isinstance(extractor, FlattenExtractor):  # (of a flat Box observation: the identity, left out)
@@ -148,7 +153,7 @@ def _sb3(path: str):
         if getattr(policy, "squash_output", False) or not hasattr(policy, "action_net"):
             raise ValueError(f"agent {path}: a PPO policy without a Gaussian mean (action_net)")
         net, squash = nn.Sequential(policy.mlp_extractor.policy_net, policy.action_net), "clip"
-    return net.float(), squash, f"sb3-{kind}", (obs[0], act[0])
+    return net, squash
 
 
 def _imported(spec: str, obs_dim: int):

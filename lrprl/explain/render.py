@@ -207,19 +207,11 @@ def render_episode(
     rewards = states["next", "reward"].squeeze(-1).numpy()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    info = {
-        "run_dir": str(run_dir),
-        "frames": frames,
-        "steps": len(images),
-        "return": float(rewards.sum()),
-        "action": action,
-    }
-    files = write_videos(images, values, rewards, list(graph.entities), out, fps, COLORMAP, *gif)
-    files.append(
-        write_timeline(r, rewards, list(graph.entities), list(graph.action_names), out / "timeline.png", info)
-    )
-    files.append(
-        write_log(r, rewards, list(graph.entities), list(graph.action_names), out / "episode.mcap", info)
-    )
+    info = {"run_dir": str(run_dir), "frames": frames, "steps": len(images), "return": float(rewards.sum()),
+            "action": action}  # fmt: skip
+    names = (list(graph.entities), list(graph.action_names))
+    files = write_videos(images, values, rewards, names[0], out, fps, COLORMAP, *gif)
+    for write, name in ((write_timeline, "timeline.png"), (write_log, "episode.mcap")):
+        files.append(write(r, rewards, *names, out / name, info))
     env.close()
     return info | {"files": [str(f) for f in files]}

@@ -208,20 +208,25 @@ class GraphNetwork(nn.Module):
             edge_in = node_in = width
             global_in = global_in + 2 * width if last else width
         if readout == "joint":
-            if output_edges is None:
-                raise ValueError("a joint readout needs output_edges (the edge each output is read from)")
-            slots = [0] * len(output_edges) if output_slots is None else list(output_slots)
-            per_edge = max(slots) + 1
-            edges = torch.as_tensor(output_edges, dtype=torch.long)
-            self.register_buffer("output_edges", edges, persistent=False)
-            self.register_buffer("output_senders", torch.as_tensor(senders)[edges], persistent=False)
-            self.register_buffer("output_receivers", torch.as_tensor(receivers)[edges], persistent=False)
-            # output i: element slots[i] of the head at its edge's row, in a [*B, O·per_edge] flattening
-            flat = [k * per_edge + s for k, s in enumerate(slots)]
-            self.register_buffer("output_index", torch.as_tensor(flat, dtype=torch.long), persistent=False)
-            self.heads = nn.ModuleDict({name: nn.Linear(3 * edge_in + global_in, per_edge) for name in heads})
+            self._joint_heads(senders, receivers, heads, edge_in, global_in, output_edges, output_slots)
         else:
             self.heads = nn.ModuleDict({name: nn.Linear(global_in, size) for name, size in heads.items()})
+
+    def _joint_heads(self, senders, receivers, heads, edge_in, global_in, output_edges, output_slots):
+        """The per-joint readout's heads: output i read from its edge's row, its end nodes and
+        the globals (a head of ``per_edge`` outputs shared by the edges)."""
+        if output_edges is None:
+            raise ValueError("a joint readout needs output_edges (the edge each output is read from)")
+        slots = [0] * len(output_edges) if output_slots is None else list(output_slots)
+        per_edge = max(slots) + 1
+        edges = torch.as_tensor(output_edges, dtype=torch.long)
+        self.register_buffer("output_edges", edges, persistent=False)
+        self.register_buffer("output_senders", torch.as_tensor(senders)[edges], persistent=False)
+        self.register_buffer("output_receivers", torch.as_tensor(receivers)[edges], persistent=False)
+        # output i: element slots[i] of the head at its edge's row, in a [*B, O·per_edge] flattening
+        flat = [k * per_edge + s for k, s in enumerate(slots)]
+        self.register_buffer("output_index", torch.as_tensor(flat, dtype=torch.long), persistent=False)
+        self.heads = nn.ModuleDict({name: nn.Linear(3 * edge_in + global_in, per_edge) for name in heads})
 
     @property
     def blocks(self) -> list[GNBlock]:
