@@ -290,6 +290,43 @@ def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message)
     assert sorted(tmp_path.rglob("*")) == before  # nothing written, not even Hydra's own record
 
 
+@pytest.mark.parametrize(
+    "app, args, message",
+    [
+        ("lrprl-train", ["init_from={tmp}/nowhere"], "no trained run there"),
+        ("lrprl-train", ["net=mlp", "env.gravity_compensation=true", f"init_from={AGENT}"], "its net differs (net.kind"),
+        ("lrprl-video", [f"run={AGENT}", "action=tail"], "unknown action 'tail'; valid: all, shoulder_pan"),
+        ("lrprl-explain", ["runs=[{tmp}/cut]"], "every checkpoint's state.pt is unreadable"),
+        ("lrprl-train", ["hydra.run.dir={tmp}/locked"], "is being trained by"),
+    ],
+)
+def test_refusals_that_need_no_torch_come_before_it_loads(tmp_path, app, args, message):
+    """Each in one line, nothing written, with a ``torch`` on the path that fails to import: the
+    answer cannot have waited for torch (5–7 s here), MuJoCo's model at most."""
+    fake = tmp_path / "notorch" / "torch"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("raise ImportError('torch was imported')\n")
+    agent(tmp_path / "cut")
+    (tmp_path / "cut" / "checkpoints" / "000000000400").mkdir(parents=True)
+    (tmp_path / "cut" / "checkpoints" / "000000000400" / "state.pt").write_bytes(b"PK\x03\x04cut")
+    (tmp_path / "locked").mkdir()
+    cmd = [f"{BIN}/{app}", *[a.format(tmp=tmp_path) for a in args]]
+    if app == "lrprl-train":
+        cmd += ["env=fetch_reach", "budget=smoke", "progress=false"]
+        cmd += [] if any(a.startswith("hydra.") for a in args) else [f"hydra.run.dir={tmp_path}/run"]
+        cmd += [] if any(a.startswith("net=") for a in args) else ["net=gn"]
+    env = os.environ | {
+        "PYTHONPATH": os.pathsep.join([str(tmp_path / "notorch"), os.environ.get("PYTHONPATH", "")])
+    }
+    with run.lock(tmp_path / "locked"):  # a live trainer's lock
+        before = sorted(tmp_path.rglob("*"))
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert out.returncode == 1, out.stdout + out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.split(": ", 1)[0] == app and message in last, out.stderr
+    assert sorted(tmp_path.rglob("*")) == before  # nothing written, not even Hydra's own record
+
+
 def test_a_relevance_file_of_another_robot_is_refused(tmp_path):
     sweep = tmp_path / "sweep"
     train_run(config("env=fetch_reach", "net=mlp"), sweep / "fetch_reach/mlp/standard/seed0")

@@ -36,7 +36,7 @@ def main(cfg) -> float:
     from lrprl.runs.config import member_configs
     from lrprl.runs.run import RunDirConflict, RunLocked, done_results, plain_config
 
-    with one_line_errors("lrprl-train", (ValueError, RunDirConflict), reraise=multirun):
+    with one_line_errors("lrprl-train", (ValueError, RunDirConflict, RunLocked), reraise=multirun):
         config = plain_config(cfg)
         results = done_results(hydra_cfg.runtime.output_dir, config, member_configs(config))
     if results is None:  # something to train

@@ -38,6 +38,9 @@ def main(cfg) -> None:
             check_agents([cfg.agent], cfg.robot)
             if not cfg.out and not cfg.agent.endswith(".zip"):
                 raise ValueError(f"agent={cfg.agent}: give out=DIR for a module's video")
+            from lrprl.envs import EnvOptions  # (MuJoCo's model, not torch)
+
+            _check_action(cfg.action, EnvOptions(cfg.robot).graph.action_names)
         source, robot, default_out = cfg.agent, cfg.robot, cfg.agent.removesuffix(".zip") + "-video"
     else:
         source, robot, default_out = cfg.run, None, Path(cfg.run) / "video"
@@ -78,6 +81,12 @@ def _check_run(cfg) -> None:
         problem = policy_problem(cfg.run)
         if problem:
             raise ValueError(f"run={cfg.run}: {problem}")
+        _check_action(cfg.action, result.get("actions") or [])
+
+
+def _check_action(action: str, actions) -> None:
+    if action != "all" and action not in actions:
+        raise ValueError(f"unknown action {action!r}; valid: all, {', '.join(actions)}")
 
 
 if __name__ == "__main__":

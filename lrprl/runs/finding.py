@@ -9,7 +9,15 @@ import zipfile
 from pathlib import Path
 
 from lrprl.envs.setting import Setting, of_config
-from lrprl.runs.run import POLICY, RESULT, checkpoint_hash, config_hash, has_checkpoints, read_result
+from lrprl.runs.run import (
+    CHECKPOINTS,
+    POLICY,
+    RESULT,
+    checkpoint_hash,
+    config_hash,
+    has_checkpoints,
+    read_result,
+)
 
 
 def launched_config(run_dir) -> dict:
@@ -71,7 +79,10 @@ def policy_problem(run_dir) -> str | None:
     run_dir = Path(run_dir)
     if "config" not in (read_result(run_dir) or {}):
         return f"{run_dir / RESULT} has no config (not written by lrprl-train)"
-    if has_checkpoints(run_dir):
+    if has_checkpoints(run_dir):  # the newest readable one loads: refused only if none can
+        states = sorted((run_dir / CHECKPOINTS).glob("*/state.pt"))
+        if states and not any(zipfile.is_zipfile(s) for s in states):
+            return f"{run_dir / CHECKPOINTS}: every checkpoint's state.pt is unreadable (truncated, or not torch.save's)"
         return None
     path = run_dir / POLICY
     if not path.is_file():

@@ -89,6 +89,22 @@ def lock(run_dir):
         os.close(fd)  # releases the lock
 
 
+def check_unlocked(run_dir) -> None:
+    """:class:`RunLocked` if a live trainer holds ``run_dir`` now (told before torch loads;
+    :func:`lock` takes the lock itself when training starts). Writes nothing."""
+    path = Path(run_dir) / LOCK
+    if not path.is_file():
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = path.read_text().strip() or "another process"
+        raise RunLocked(f"{run_dir} is being trained by {holder}; not starting a second trainer") from None
+    finally:
+        os.close(fd)  # (released at once if it was taken)
+
+
 def plain_config(cfg) -> dict:
     """The resolved config as plain JSON-able data (enums as their names)."""
     from omegaconf import DictConfig, OmegaConf
@@ -227,11 +243,14 @@ def done_results(job_dir, config: dict, members: list[dict]) -> dict | None:
     """``{run directory: result}`` when every run of the job (``members``,
     :func:`lrprl.runs.config.member_configs`) is done with its own config — nothing to train, told
     without torch (a relaunched sweep's finished jobs end in well under a second) — else None.
-    A directory holding another config is :class:`RunDirConflict`, as for training."""
-    results = {}
-    for member, run_dir in zip(members, member_dirs(Path(job_dir), config, members).values()):
+    A directory holding another config is :class:`RunDirConflict`, one a live trainer holds
+    :class:`RunLocked`, as for training."""
+    results, dirs = {}, member_dirs(Path(job_dir), config, members)
+    for member, run_dir in zip(members, dirs.values()):
         previous = check(run_dir, config_hash(member))
         if not previous or previous.get("status") != "done":
+            for other in dirs.values():  # something to train: not while another trainer holds a run
+                check_unlocked(other)
             return None
         results[run_dir] = previous
     return results

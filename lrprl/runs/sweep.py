@@ -74,7 +74,15 @@ def job_config(config) -> dict:
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
         from lrprl.runs.checks import check_device, check_job
-        from lrprl.runs.run import RunDirConflict, check, check_output_dir, config_hash, member_dirs
+        from lrprl.runs.run import (
+            RunDirConflict,
+            RunLocked,
+            check,
+            check_output_dir,
+            check_unlocked,
+            config_hash,
+            member_dirs,
+        )
 
         try:
             job_dir = check_output_dir(config.hydra.run.dir, "hydra.run.dir")
@@ -82,8 +90,9 @@ class ValidateLaunch(Callback):
             runs = check_job(job)
             for run, run_dir in zip(runs, member_dirs(job_dir, job, runs).values()):
                 check(run_dir, config_hash(run))
+                check_unlocked(run_dir)  # (before Hydra rewrites the .hydra/ record of a run in training)
             check_device(job["device"])  # (a CUDA index loads torch: last, after every check that does not)
-        except (ValueError, RunDirConflict) as e:
+        except (ValueError, RunDirConflict, RunLocked) as e:
             raise SystemExit(f"lrprl-train: {e}") from None
 
     def on_multirun_start(self, config, **kwargs) -> None:
