@@ -145,7 +145,7 @@ study-fetch-reach-report: $(STAMP)    # the report of the committed runs, releva
 	@echo "Report: $(RECIPE)/report/report.md"
 # Fault adaptation from the converged agents: the standard MLP agents of seeds 5-9 (trained, or
 # reused when done, with their checkpoints), each of the 3 critical joints broken in both lock
-# modes: 30 runs x 45k frames in 2 packs (about 1 h on 2 cores); from scratch is the evaluation's
+# modes: 30 runs x 45k frames in 2 packs (~40 min on 2 cores, side by side); from scratch is the evaluation's
 # committed blocking runs of the same seeds (the same training but for init_from)
 study-fetch-reach-adapt: $(STAMP)
 	-$(TRAIN) -m +experiment=converged_fetch_reach_evaluation hydra.sweeper.params.seed=5 'ensemble.settings=[standard]' torch_threads=1 $(LAUNCH)
@@ -158,10 +158,10 @@ study-fetch-reach: study-fetch-reach-explain study-fetch-reach-evaluate study-fe
 # walking (the explanation phase), and the paper's 14 settings on 200-step episodes (the
 # evaluation phase, in two halves by seed); each phase commits its outputs there.
 WALKER := docs/results/walker2d_recipe
-study-walker2d-explain: $(STAMP)     # 3 MLP 256-256 seeds x 300k frames in one pack (~4 h on one core), LRP, video
+study-walker2d-explain: $(STAMP)     # 3 MLP 256-256 seeds x 300k frames in one pack (~3.5 h of one core), LRP, video
 	-$(TRAIN) -m +experiment=converged_walker2d_explanation $(LAUNCH)
 	bash $(WALKER)/publish.sh explain
-study-walker2d-gn: $(STAMP)         # 3 GN 64/32 seeds x 35k frames in one pack on 2 threads (~1 h), LRP
+study-walker2d-gn: $(STAMP)         # 3 GN 64/32 seeds x 35k frames in one pack on 2 threads (~51 min), LRP
 	-$(TRAIN) -m +experiment=walker2d_gn_explanation $(LAUNCH)
 	bash $(WALKER)/publish.sh gn
 study-walker2d-gn-walk: $(STAMP)    # GN-SAC that walks: the screen's best variant, 3 seeds x 300k frames (resumes; hours a seed)
