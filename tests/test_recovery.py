@@ -294,7 +294,11 @@ def test_bad_input_is_one_line_and_creates_nothing(tmp_path, app, args, message)
     "app, args, message",
     [
         ("lrprl-train", ["init_from={tmp}/nowhere"], "no trained run there"),
-        ("lrprl-train", ["net=mlp", "env.gravity_compensation=true", f"init_from={AGENT}"], "its net differs (net.kind"),
+        (
+            "lrprl-train",
+            ["net=mlp", "env.gravity_compensation=true", f"init_from={AGENT}"],
+            "its net differs (net.kind",
+        ),
         ("lrprl-video", [f"run={AGENT}", "action=tail"], "unknown action 'tail'; valid: all, shoulder_pan"),
         ("lrprl-explain", ["runs=[{tmp}/cut]"], "every checkpoint's state.pt is unreadable"),
         ("lrprl-train", ["hydra.run.dir={tmp}/locked"], "is being trained by"),

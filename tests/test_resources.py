@@ -36,3 +36,15 @@ def test_a_runs_buffer_takes_what_the_job_asks_for_it(env, net, critic, tmp_path
     assert one * GIB >= 2 * GIB + taken and ten * GIB >= 2 * GIB + 10 * taken
     big = cfg | {"sac": cfg["sac"] | {"buffer_size": 10_000_000}, "ensemble": {"size": 5, "settings": []}}
     assert job_mem_gb(big) * GIB >= 5 * 2500 * taken  # 10M rows a run: scales with what a buffer holds
+
+
+def test_the_launchers_resolver_sizes_a_job_from_the_groups_it_reads():
+    """``${lrprl.job_mem_gb:}`` resolves while Hydra composes the launcher: only env, net, sac and
+    ensemble are there to read; it asks what :func:`job_mem_gb` of the whole config does."""
+    from omegaconf import OmegaConf
+
+    from lrprl.runs.resolvers import job_mem_gb as resolver
+
+    cfg = plain_config(config("env=walker2d", "net=gn", "net.critic=mlp", "ensemble.size=3"))
+    partial = OmegaConf.create({k: cfg[k] for k in ("env", "net", "sac", "ensemble")})
+    assert resolver(2.0, 0.25, _root_=partial) == job_mem_gb(cfg) >= 3

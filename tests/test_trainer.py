@@ -49,7 +49,7 @@ def test_the_stacked_sample_is_each_members_buffer_sample_and_draws(trainer):
     after = [m.rng.clone() for m in trainer.members]
     for m, state in zip(trainer.members, states):
         m.rng = state
-    got = trainer.sample()
+    got = trainer.stack.sample(trainer.members, trainer.device)
     assert got.batch_size == torch.Size([2, trainer.config["sac"]["batch_size"]])
     for k, e in enumerate(expected):
         assert set(got[k].keys(True, True)) == set(e.keys(True, True))

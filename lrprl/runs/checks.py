@@ -63,16 +63,20 @@ def resolve_device(name: str):
 def check_job(config: dict) -> list[dict]:
     """Every check a training job's config gets before anything is built, torch not loaded: its
     keys (:func:`check_keys`), ranges (:func:`check_train`), every run's env names and one
-    network shape (:func:`check_runs`), an adapting run's source (:func:`~lrprl.runs.run.source_run`).
-    Returns the configs of the runs the job trains."""
+    network shape (:func:`check_runs`). Returns the configs of the runs the job trains."""
     check_keys(config, TrainConfig)
     check_train(config)
     runs = member_configs(config)
     check_runs(runs)
-    for run in runs:  # an adapting run's source: there, done, of the same robot and net
+    return runs
+
+
+def check_sources(runs: list[dict]) -> None:
+    """Each adapting run's source (``init_from``): there, done, of the same robot and net
+    (:func:`~lrprl.runs.run.source_run`) — checked when a launch starts, the sources trained by then."""
+    for run in runs:
         if run.get("init_from"):
             source_run(run)
-    return runs
 
 
 def schema_keys(schema, prefix: str = "") -> dict[str, type]:

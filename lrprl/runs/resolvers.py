@@ -63,7 +63,8 @@ def seed_starts(n_seeds: int, size: int) -> str:
 
 def job_mem_gb(base_gb: float = 2.0, per_run_gb: float = 0.25, *, _root_) -> int:
     """``${lrprl.job_mem_gb:}``: the memory a scheduler should give the job being composed
-    (:func:`lrprl.runs.resources.job_mem_gb`: its runs' replay buffers, measured, and a base)."""
+    (:func:`lrprl.runs.resources.job_mem_gb`: its runs' replay buffers and a base), from the
+    groups it reads (env, net, sac, ensemble: the config is still being composed)."""
     from omegaconf import OmegaConf
 
     from lrprl.runs.resources import job_mem_gb as mem

@@ -27,7 +27,9 @@ def row_bytes(config: dict) -> int:
     """Bytes of one stored transition of a run config (plain dict)."""
     from lrprl.envs.options import EnvOptions
 
-    graph = EnvOptions.of_config(config).graph  # the whole graph: occluded dims counted (a bound)
+    env = config["env"]  # the robot's whole graph: an occluded entity's dims counted (a bound)
+    graph = EnvOptions(env["name"], include_rootx=bool(env.get("include_rootx")),
+                       gravity_compensation=bool(env.get("gravity_compensation"))).graph  # fmt: skip
     net = config["net"]
     kinds = {net["kind"], net.get("critic") or net["kind"]}
     obs = graph.obs_dim if "mlp" in kinds else 0

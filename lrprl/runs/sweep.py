@@ -73,7 +73,7 @@ def job_config(config) -> dict:
 
 class ValidateLaunch(Callback):
     def on_run_start(self, config, **kwargs) -> None:
-        from lrprl.runs.checks import check_device, check_job
+        from lrprl.runs.checks import check_device, check_job, check_sources
         from lrprl.runs.run import (
             RunDirConflict,
             RunLocked,
@@ -88,6 +88,7 @@ class ValidateLaunch(Callback):
             job_dir = check_output_dir(config.hydra.run.dir, "hydra.run.dir")
             job = job_config(config)
             runs = check_job(job)
+            check_sources(runs)
             for run, run_dir in zip(runs, member_dirs(job_dir, job, runs).values()):
                 check(run_dir, config_hash(run))
                 check_unlocked(run_dir)  # (before Hydra rewrites the .hydra/ record of a run in training)
@@ -98,7 +99,7 @@ class ValidateLaunch(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         from hydra import compose
 
-        from lrprl.runs.checks import check_job
+        from lrprl.runs.checks import check_job, check_sources
         from lrprl.runs.run import check_output_dir, plain_config
 
         try:
@@ -116,7 +117,7 @@ class ValidateLaunch(Callback):
         for job in sorted(distinct):
             try:
                 job_config = plain_config(compose(config_name="train", overrides=list(job)))
-                check_job(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}})
+                check_sources(check_job(job_config | {"ensemble": job_config["ensemble"] | {"size": 1}}))
             except Exception as e:  # reported together below
                 errors.append(f"  {' '.join(job) or '(no overrides)'}: {e}")
         if errors:
