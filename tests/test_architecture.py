@@ -71,8 +71,9 @@ def test_the_analysis_and_run_layers_load_no_torch_and_no_mujoco():
 
 FORK_EACH = """
 import importlib, os, sys
-for lib in ("torch", "torchrl", "tensordict", "mujoco", "gymnasium", "gymnasium_robotics", "hydra",
-            "omegaconf", "scipy.stats", "statsmodels.api", "matplotlib.pyplot", "captum.attr", "mcap"):
+for lib in ("torch", "torchrl", "torchrl.envs", "torchrl.collectors", "torchrl.objectives", "torchrl.data",
+            "tensordict", "tensordict.nn", "mujoco", "gymnasium", "gymnasium_robotics", "hydra", "omegaconf",
+            "scipy.stats", "statsmodels.api", "matplotlib.pyplot", "captum.attr", "mcap", "imageio.v3", "tqdm"):
     importlib.import_module(lib)  # the libraries once; no lrprl module is loaded in this parent
 assert not any(m == "lrprl" or m.startswith("lrprl.") for m in sys.modules)
 failed = []
