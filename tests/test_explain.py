@@ -77,6 +77,7 @@ def test_explain_app_over_a_sweep(sweep, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads((out / "relevance.json").read_text())
     assert report["entities"][-1] == "goal" and len(report["actions"]) == 7
+    assert report["seed_norm"] == "none"  # the paper's pooling unless asked (seed_norm=max)
     assert len(report["per_run"]) == 2 and report["per_run"][0]["steps"] == 100  # 2 episodes × 50
     assert [s["run_dir"].endswith("broken") for s in report["skipped"]] == [True]
     per_run = np.array([r["relevance"] for r in report["per_run"]])
@@ -157,3 +158,17 @@ def test_an_out_dir_that_cannot_be_written_stops_explain_before_any_run_log_is_t
     proc = run_app("lrprl-explain", f"runs=[{sweep}]", "episodes=1", f"out={tmp_path}/afile/explained")
     assert proc.returncode == 1 and "afile is a file, not a directory" in proc.stderr.strip().splitlines()[-1]
     assert {p: p.stat().st_mtime_ns for p in sweep.rglob("run.mcap")} == before
+
+
+@pytest.mark.fast
+def test_seed_norm_max_weighs_every_seed_the_same():
+    """Two seeds reading different entities, one 10x larger in scale: the raw mean (the paper's
+    pooling) is the large seed's reading; scaled to max |R| = 1 first, both weigh the same."""
+    from lrprl.explain.relevance import pooled
+
+    small, large = torch.tensor([[1.0, 0.0], [0.0, 0.5]]), torch.tensor([[0.0, 10.0], [0.0, 10.0]])
+    torch.testing.assert_close(pooled([small, large]), (small + large) / 2)
+    torch.testing.assert_close(pooled([small, large], "max"), torch.tensor([[0.5, 0.5], [0.0, 0.75]]))
+    torch.testing.assert_close(pooled([small, torch.zeros(2, 2)], "max"), small / 2)  # a silent seed
+    with pytest.raises(ValueError, match="valid: none, max"):
+        pooled([small], "sum")

@@ -50,6 +50,7 @@ def main(cfg) -> None:
             cfg.seed_at.name,
             list(cfg.agents),
             cfg.robot,
+            cfg.seed_norm.name,
         )
     summarise(report)
     if cfg.training and importance_over_training(list(cfg.runs), out):

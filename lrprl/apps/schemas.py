@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
-from lrprl.runs.config import RuleConfig, SeedAt, Sign
+from lrprl.runs.config import RuleConfig, SeedAt, SeedNorm, Sign
 
 
 @dataclass
@@ -22,6 +22,9 @@ class ExplainConfig:
     rule: RuleConfig = field(default_factory=RuleConfig)
     sign: Sign = Sign.signed
     seed_at: SeedAt = SeedAt.mean  # where relevance starts: mean | action
+    # how the seeds' matrices are pooled: none (raw mean, the paper's) | max (each seed scaled to
+    # max |R| = 1 first, so a seed whose relevance is larger does not dominate)
+    seed_norm: SeedNorm = SeedNorm.none
     out: str | None = None  # default: <the single run or sweep>/explain
     log_to_runs: bool = True  # add the result to each run's run.mcap (/relevance)
     training: bool = True  # also plot importance over training from /relevance logged while training

@@ -10,6 +10,7 @@ runs: []
 episodes: 20
 sign: signed          # signed (authors) | abs
 seed_at: mean         # relevance starts at the mean μ (authors) | action: tanh(μ), the executed action
+seed_norm: none       # pooling the seeds: none (their raw mean, the paper's) | max (each seed to max |R| = 1 first)
 log_to_runs: true
 training: true
 out: null

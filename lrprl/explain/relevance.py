@@ -195,14 +195,16 @@ def explain(
     seed_at: str = "mean",
     agents=(),
     env: str | None = None,
+    seed_norm: str = "none",
 ) -> dict:
     """Explain every run found under ``runs`` and every agent of ``agents`` (trained elsewhere,
-    on the robot ``env``: :mod:`lrprl.explain.agents`); write relevance.json/.npz and the figures in ``out``."""
+    on the robot ``env``: :mod:`lrprl.explain.agents`); write relevance.json/.npz and the figures in
+    ``out``. ``seed_norm``: how the seeds' matrices are pooled (:func:`pooled`)."""
     rule = rule or make_rule("epsilon")
     matrices, infos, skipped = _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents, env)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # only once there is something to write
-    report = _relevance_report(matrices, infos, skipped)
+    report = _relevance_report(matrices, infos, skipped, seed_norm)
     report.update(
         rule=vars(rule) | {"name": type(rule).__name__}, sign=sign, seed_at=seed_at, episodes=episodes
     )
@@ -239,10 +241,24 @@ def _explain_runs(runs, episodes, rule, sign, seed_at, log_to_runs, agents=(), e
     return matrices, infos, skipped
 
 
-def _relevance_report(matrices, infos, skipped) -> dict:
-    """``relevance.json``: the seed-mean matrix, its scores and reading, each seed's own, and how
-    many seeds show each reading (``seed_agreement``, :func:`count_readings`)."""
-    mean = torch.stack(matrices).mean(0)
+def pooled(matrices: list[torch.Tensor], seed_norm: str = "none") -> torch.Tensor:
+    """The seeds' ``[h, C]`` matrices pooled: their mean (``none``: the paper's, where a seed
+    whose relevance is larger in scale weighs more), or the mean of each scaled to
+    ``max |R| = 1`` (``max``: every seed weighs the same; the heatmap and importances are
+    max-normalised afterwards either way)."""
+    if seed_norm not in ("none", "max"):
+        raise ValueError(f"unknown seed_norm {seed_norm!r}; valid: none, max")
+    stack = torch.stack(matrices)
+    if seed_norm == "max":
+        scale = stack.abs().amax((1, 2), keepdim=True)
+        stack = stack / torch.where(scale > 0, scale, torch.ones_like(scale))
+    return stack.mean(0)
+
+
+def _relevance_report(matrices, infos, skipped, seed_norm: str = "none") -> dict:
+    """``relevance.json``: the pooled matrix (:func:`pooled`), its scores and reading, each
+    seed's own, and how many seeds show each reading (``seed_agreement``, :func:`count_readings`)."""
+    mean = pooled(matrices, seed_norm)
     views = scores(mean)
     own = [scores(m) for m in matrices]
     actions, entities = infos[0]["actions"], infos[0]["entities"]
@@ -266,4 +282,5 @@ def _relevance_report(matrices, infos, skipped) -> dict:
             for info, m, views_m in zip(infos, matrices, own)
         ],
         "skipped": skipped,
+        "seed_norm": seed_norm,
     }

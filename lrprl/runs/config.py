@@ -120,6 +120,11 @@ class Sign(Enum):
     abs = "abs"
 
 
+class SeedNorm(Enum):
+    none = "none"  # the seeds' raw matrices averaged (the paper's pooling)
+    max = "max"  # each seed's matrix scaled to max |R| = 1 first: every seed weighs the same
+
+
 class SeedAt(Enum):
     mean = "mean"  # the pre-tanh mean μ (the authors' code)
     action = "action"  # the executed action tanh(μ) (Algorithm 1's a_t)
