@@ -172,3 +172,39 @@ def test_seed_norm_max_weighs_every_seed_the_same():
     torch.testing.assert_close(pooled([small, torch.zeros(2, 2)], "max"), small / 2)  # a silent seed
     with pytest.raises(ValueError, match="valid: none, max"):
         pooled([small], "sum")
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("study", ["walker2d_recipe/mlp256_explained", "fetch_reach_recipe/gn_explained"])
+def test_a_committed_explanation_repooled_as_it_was_is_itself(study):
+    """repool(report, "none") of a committed relevance.json gives back its own pooled matrix,
+    heatmap and reading: the per-run matrices it holds are all a repooling needs."""
+    from lrprl.explain.relevance import repool
+
+    report = json.loads((Path(__file__).parents[1] / "docs/results" / study / "relevance.json").read_text())
+    again = repool(report, "none")
+    np.testing.assert_allclose(again["relevance"], report["relevance"], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(again["heatmap"], report["heatmap"], rtol=1e-12, atol=1e-15)
+    assert again["reading"] == report["reading"] and again["seed_agreement"] == report["seed_agreement"]
+
+
+REPOOLED = ["walker2d_recipe/mlp256_explained", "walker2d_recipe/gn64_explained", "fetch_reach_recipe/gn_explained",
+            "fetch_reach_recipe/mlp_explained", "fetch_reach_recipe/adaptation_sources_explained"]  # fmt: skip
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("study", REPOOLED)
+def test_the_committed_seed_norm_max_files_are_the_repooled_explanations(study):
+    """``relevance_seed_norm_max.json`` beside each committed explanation is what
+    ``repool(…, "max")`` makes of it now; the Walker2d README's reading: the torso first."""
+    from lrprl.explain.relevance import repool
+
+    folder = Path(__file__).parents[1] / "docs/results" / study
+    committed = json.loads((folder / "relevance_seed_norm_max.json").read_text())
+    again = repool(json.loads((folder / "relevance.json").read_text()), "max")
+    np.testing.assert_allclose(committed["relevance"], again["relevance"], rtol=1e-12, atol=1e-15)
+    assert committed["reading"] == again["reading"] and committed["seed_norm"] == "max"
+    if study == "walker2d_recipe/mlp256_explained":
+        importance = dict(zip(committed["entities"], committed["entity_importance"]))
+        assert max(importance, key=importance.get) == "torso"
+        assert committed["reading"]["torso_top"] == ["leg", "thigh_left", "leg_left"]

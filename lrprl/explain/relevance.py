@@ -255,6 +255,16 @@ def pooled(matrices: list[torch.Tensor], seed_norm: str = "none") -> torch.Tenso
     return stack.mean(0)
 
 
+def repool(report: dict, seed_norm: str) -> dict:
+    """A ``relevance.json``'s seeds pooled again (:func:`pooled`) from its per-run matrices: the
+    same explanation, no episode run again."""
+    scored = ("relevance", "entity_importance", "joint_importance")
+    matrices = [torch.tensor(r["relevance"], dtype=torch.float64) for r in report["per_run"]]
+    infos = [{k: v for k, v in r.items() if k not in scored} for r in report["per_run"]]
+    kept = {k: report[k] for k in ("rule", "sign", "seed_at", "episodes") if k in report}
+    return _relevance_report(matrices, infos, report["skipped"], seed_norm) | kept
+
+
 def _relevance_report(matrices, infos, skipped, seed_norm: str = "none") -> dict:
     """``relevance.json``: the pooled matrix (:func:`pooled`), its scores and reading, each
     seed's own, and how many seeds show each reading (``seed_agreement``, :func:`count_readings`)."""

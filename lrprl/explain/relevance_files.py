@@ -83,3 +83,19 @@ def importance_over_training(runs, out: Path) -> Path | None:
     path = Path(out) / "importance_over_training.png"
     importance_over_training_figure(frames, mean, entities, path)
     return path
+
+
+def write_repooled(relevance_json, seed_norm: str) -> Path:
+    """Beside a ``relevance.json``: ``relevance_seed_norm_<norm>.json`` and
+    ``heatmap_seed_norm_<norm>.png``, its seeds pooled with ``seed_norm``
+    (:func:`lrprl.explain.relevance.repool`). Returns the JSON's path."""
+    from lrprl.explain.relevance import repool
+
+    path = Path(relevance_json)
+    report = repool(json.loads(path.read_text()), seed_norm)
+    out = path.with_name(f"relevance_seed_norm_{seed_norm}.json")
+    out.write_text(json.dumps(report, indent=2))
+    title = figure_title(report) + f", seeds pooled with seed_norm={seed_norm}"
+    heatmap_figure(np.asarray(report["heatmap"]), report["actions"], report["entities"],
+                   path.with_name(f"heatmap_seed_norm_{seed_norm}.png"), title)  # fmt: skip
+    return out
