@@ -77,6 +77,12 @@ def _same_explanation(again: dict, committed: dict) -> None:
         np.testing.assert_allclose(again[key], committed[key], rtol=1e-7, atol=1e-12, err_msg=key)
     assert again["reading"] == committed["reading"]
     assert again["seed_agreement"] == committed["seed_agreement"]
+    for run, ours in zip(committed["per_run"], again["per_run"]):  # the explained episodes themselves
+        assert (
+            ours["episode_lengths"] == run["episode_lengths"] and sum(run["episode_lengths"]) == run["steps"]
+        )
+        assert ours["episodes_at_time_limit"] == run["episodes_at_time_limit"]
+        np.testing.assert_allclose(ours["episode_returns"], run["episode_returns"], rtol=1e-6)
 
 
 def _explain_here(agents: Path, episodes: int, out: Path) -> str:

@@ -208,3 +208,26 @@ def test_the_committed_seed_norm_max_files_are_the_repooled_explanations(study):
         importance = dict(zip(committed["entities"], committed["entity_importance"]))
         assert max(importance, key=importance.get) == "torso"
         assert committed["reading"]["torso_top"] == ["leg", "thigh_left", "leg_left"]
+
+
+@pytest.mark.fast
+def test_the_walker2d_readmes_explanation_episodes_are_the_committed_ones():
+    """The Walker2d study's table of its explanation episodes (mean return, episodes at the
+    1000-step limit, steps explained) and its count of episodes at the limit, read from the
+    committed relevance.json."""
+    folder = Path(__file__).parents[1] / "docs/results/walker2d_recipe"
+    readme = (folder / "README.md").read_text()
+    runs = json.loads((folder / "mlp256_explained/relevance.json").read_text())["per_run"]
+    for run in runs:
+        mean = f"{round(np.mean(run['episode_returns'])):,}".replace(",", " ")
+        steps = f"{run['steps']:,}".replace(",", " ")
+        row = f"| {run['seed']} | "
+        line = next(line for line in readme.splitlines() if line.startswith(row) and "/20" in line)
+        assert f"| {mean} | {run['episodes_at_time_limit']}/20" in line and f"| {steps} |" in line, line
+    limit, total = (
+        sum(r["episodes_at_time_limit"] for r in runs),
+        sum(len(r["episode_returns"]) for r in runs),
+    )
+    assert f"{limit} of the {total} explanation episodes reach the limit" in readme
+    overall = f"{round(np.mean([g for r in runs for g in r['episode_returns']])):,}".replace(",", " ")
+    assert f"(explanation episodes: {overall})" in readme
