@@ -85,11 +85,6 @@ class EnvOptions:
         """The robot's whole entity graph (occluded entities included)."""
         return entity_graph(robot_spec(self.robot).name, self.include_rootx)
 
-    @property
-    def observed(self) -> EntityGraph:
-        """The graph the env observes: :attr:`graph` without the occluded entities."""
-        return self.graph.without(self.occlude)
-
     def robot_options(self) -> dict:
         """The registry's options of the robot (:func:`lrprl.envs.robots.make_gym`'s keywords)."""
         return {
