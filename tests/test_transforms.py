@@ -166,3 +166,25 @@ def test_a_batched_env_refuses_members_of_other_shapes_or_robots():
     with pytest.raises(ValueError, match="differ"):
         kwargs = [{"env": "walker2d"}, {"env": "walker2d", "max_episode_steps": 200}]
         batch_envs([make_env(**kw) for kw in kwargs], [EnvOptions.of(**kw) for kw in kwargs])
+
+
+def test_env_options_check_every_name_once_and_say_which_are_valid():
+    """EnvOptions: the names checked when built (no torch), canonical tuples kept; what the factory builds."""
+    from lrprl.envs import EnvOptions
+
+    opts = EnvOptions("walker2d", obs="graph", occlude=["foot"], block=["thigh"], block_mode="zero_torque")
+    assert opts.occlude == ("foot",) and opts.block == ("thigh",) and hash(opts) == hash(EnvOptions.of(opts))
+    for fields, message in (
+        ({"occlude": ["tail"]}, "valid: torso"),
+        ({"block": ["torso"]}, "valid: thigh"),
+        ({"obs": "pixels"}, "valid: flat, graph"),
+        ({"block_mode": "glue"}, "valid: lock"),
+        ({"gravity_compensation": True}, "gravity_compensation applies to fetch_reach only"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            EnvOptions("walker2d", **fields)
+    env = make_env(opts, seed=0)
+    assert (
+        "foot" not in env.entity_graph.entities
+        and env.entity_graph.entities == opts.graph.without(("foot",)).entities
+    )
