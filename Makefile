@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 SYSPY  ?= python3
 
-.PHONY: gl faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-critics study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
+.PHONY: gl faithfulness-agents test-slow test-torch211 gpu-bundle gpu-check-cpu explain-agents slurm-up slurm-down install test test-fast run video study-fetch-reach study-fetch-reach-explain study-fetch-reach-evaluate study-fetch-reach-faithfulness study-fetch-reach-critics study-fetch-reach-report study-fetch-reach-adapt study-fetch-reach-laptop study-walker2d-explain study-walker2d-gn study-walker2d-gn-walk study-walker2d-evaluate-a study-walker2d-evaluate-b study-walker2d-evaluate-c study-walker2d-evaluate-d study-walker2d-evaluate-30 study-walker2d-faithfulness study-walker2d-report adaptation-demo adaptation-fetch-reach adaptation-walker2d lint bench bench-sb3 clean paper-walker2d paper-fetch-reach report
 
 TRAIN    := $(VENV)/bin/lrprl-train
 EXPLAIN  := $(VENV)/bin/lrprl-explain
@@ -173,6 +173,17 @@ study-walker2d-evaluate-a: $(STAMP)  # 14 settings x seeds 0-2 x 100k frames of 
 	bash $(WALKER)/publish.sh evaluate
 study-walker2d-evaluate-b: $(STAMP)  # the same, seeds 3-4
 	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=3 ensemble.size=2 $(LAUNCH)
+	bash $(WALKER)/publish.sh evaluate
+study-walker2d-evaluate-c: $(STAMP)  # the same, seeds 5-7 (3 packs, ~1 h 30 min on 2 cores)
+	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=5 ensemble.size=3 $(LAUNCH)
+	bash $(WALKER)/publish.sh evaluate
+study-walker2d-evaluate-d: $(STAMP)  # the same, seeds 8-9 (3 packs, ~1 h 30 min on 2 cores)
+	-$(TRAIN) -m +experiment=converged_walker2d_evaluation hydra.sweeper.params.seed=8 ensemble.size=2 $(LAUNCH)
+	bash $(WALKER)/publish.sh evaluate
+# the way to the paper's 30 seeds: seeds 10-29 in 12 jobs (4 seed packs of 5 x 3 setting packs), ~16
+# core-hours at the measured pack rate: meant for a cluster, e.g. make study-walker2d-evaluate-30 LAUNCHER=slurm
+study-walker2d-evaluate-30: $(STAMP)
+	-$(TRAIN) -m +experiment=converged_walker2d_evaluation 'hydra.sweeper.params.seed="range(10,30,5)"' ensemble.size=5 $(LAUNCH)
 	bash $(WALKER)/publish.sh evaluate
 study-walker2d-faithfulness: $(STAMP)  # test-time faithfulness of the explained agents (no training)
 	bash $(WALKER)/publish.sh faithfulness

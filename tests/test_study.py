@@ -191,3 +191,31 @@ def test_the_committed_report_is_what_lrprl_report_makes_of_the_committed_runs(s
     for runs in sweeps:
         assert not list(runs.rglob("*.mcap")) and not list(runs.rglob("checkpoints"))
     assert relevance is None or os.path.getsize(relevance) < 2_000_000
+
+
+def _make_overrides(target: str) -> list[str]:
+    """The overrides a Makefile target gives ``lrprl-train -m +experiment=…`` (read from the Makefile)."""
+    lines = (ROOT / "Makefile").read_text().splitlines()
+    recipe = lines[lines.index(next(x for x in lines if x.startswith(f"{target}:"))) + 1]
+    words = recipe.split("+experiment=converged_walker2d_evaluation", 1)[1].split("$(LAUNCH)")[0].split()
+    return [w.strip("'") for w in words]
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize(
+    "target, seeds",
+    [("study-walker2d-evaluate-c", range(5, 8)), ("study-walker2d-evaluate-d", range(8, 10)),
+     ("study-walker2d-evaluate-30", range(10, 30))],
+)  # fmt: skip
+def test_the_walker2d_evaluations_further_seeds_are_the_committed_runs_config_at_other_seeds(target, seeds):
+    """Seeds 5-9 (and 10-29, the way to the paper's 30) with the committed config: each run's
+    config is the committed seed-0 run's of its setting but for the seed."""
+    base = {
+        m["setting"]: m for j in jobs("converged_walker2d_evaluation") for m in check_job(j) if m["seed"] == 0
+    }
+    members = [
+        m for j in jobs("converged_walker2d_evaluation", *_make_overrides(target)) for m in check_job(j)
+    ]
+    assert sorted({m["seed"] for m in members}) == list(seeds) and len(members) == 14 * len(seeds)
+    for m in members:
+        assert config_hash(m | {"seed": 0}) == config_hash(base[m["setting"]]), (m["setting"], m["seed"])
