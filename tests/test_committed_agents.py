@@ -20,6 +20,8 @@ from lrprl.analysis.heatmap_reading import anchor_of
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPLAINED = sorted(p.parent for p in ROOT.glob("docs/results/*/*_explained/relevance.json"))
+# the same agents explained with the other sign convention (sign=abs: mean |R|) beside some of them
+EXPLAINED += sorted(p.parent for p in ROOT.glob("docs/results/*/*_explained/sign_abs/relevance.json"))
 
 
 MLP = [e for e in EXPLAINED if e.name.startswith("mlp")]  # the ones a float32 rollout was sensitive for
@@ -33,12 +35,12 @@ for agents, out in zip(sys.argv[2::2], sys.argv[3::2]):
 """
 
 
-@pytest.mark.parametrize("explained", EXPLAINED, ids=lambda e: f"{e.parent.name}/{e.name}")
+@pytest.mark.parametrize("explained", EXPLAINED, ids=lambda e: str(e.relative_to(ROOT / "docs/results")))
 def test_committed_agents_explain_again_to_their_committed_relevance(explained, tmp_path, monkeypatch):
     """On this process's MKL path (native unless MKL_CBWR is set), through the app's own code."""
     committed, agents = _committed(explained)
     monkeypatch.chdir(ROOT)  # (the run directories as the committed file names them)
-    out = _explain_here(agents.relative_to(ROOT), committed["episodes"], tmp_path)
+    out = _explain_here(agents.relative_to(ROOT), committed["episodes"], tmp_path, committed["sign"])
     _same_explanation(json.loads((tmp_path / "relevance.json").read_text()), committed)
     anchor = anchor_of(committed["entities"])  # the goal, or Walker2d's torso
     assert f"seeds: {anchor} the top entity" in out
@@ -65,7 +67,8 @@ def test_committed_mlp_agents_explain_again_to_their_committed_relevance_on_mkls
 
 def _committed(explained: Path) -> tuple[dict, Path]:
     """The committed explanation and its agents (their weights alone, no checkpoints)."""
-    agents = explained.parent / explained.name.removesuffix("_explained")
+    folder = explained.parent if explained.name == "sign_abs" else explained
+    agents = folder.parent / folder.name.removesuffix("_explained")
     assert sorted(p.name for p in agents.glob("seed*/actor.pt")), agents
     assert not list(agents.rglob("checkpoints"))
     return json.loads((explained / "relevance.json").read_text()), agents
@@ -85,13 +88,13 @@ def _same_explanation(again: dict, committed: dict) -> None:
         np.testing.assert_allclose(ours["episode_returns"], run["episode_returns"], rtol=1e-6)
 
 
-def _explain_here(agents: Path, episodes: int, out: Path) -> str:
+def _explain_here(agents: Path, episodes: int, out: Path, sign: str = "signed") -> str:
     """What ``lrprl-explain runs=[agents] episodes=… log_to_runs=false`` does and prints of the
     readings, in this process (the CLI itself: tests/test_explain.py)."""
     from lrprl.analysis.heatmap_reading import describe, describe_counts
     from lrprl.apps.schemas import explain_dir
     from lrprl.explain.relevance import explain
 
-    report = explain([agents], explain_dir(str(out), [str(agents)]), episodes, log_to_runs=False)
+    report = explain([agents], explain_dir(str(out), [str(agents)]), episodes, sign=sign, log_to_runs=False)
     lines = [f"heatmap: {line}" for line in describe(report["reading"], report["actions"])]
     return "\n".join(lines + [f"seeds: {line}" for line in describe_counts(report["seed_agreement"])])
