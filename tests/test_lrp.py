@@ -7,7 +7,7 @@ from torch import nn
 
 from lrprl.envs import EnvOptions, entity_graph, make_env
 from lrprl.lrp import LRP, AlphaBeta, Epsilon, ZPlus, algorithm1, entity_importance, heatmap, joint_importance
-from lrprl.lrp.algorithm import average, rollout_states
+from lrprl.lrp.algorithm import average, episode_summary, rollout_states
 from lrprl.nets import build_actor_critic
 from lrprl.nets.builders import GNPolicy, MLPPolicy
 
@@ -218,6 +218,13 @@ def test_the_batched_episodes_are_the_lone_envs_episodes_one_after_another(kwarg
     for key in [k for k in lone.keys(True, True) if lone.get(k).is_floating_point()]:
         torch.testing.assert_close(batched.get(key), lone.get(key), rtol=1e-9, atol=1e-9, msg=str(key))
     assert torch.equal(batched["step_count"], lone["step_count"])
+    summary = episode_summary(batched)  # each episode's length and return, as the lone env's ended
+    starts = [0, *[e + 1 for e in ends(lone)[:-1]]]
+    assert summary["episode_lengths"] == [e + 1 - a for a, e in zip(starts, ends(lone))]
+    returns = [float(lone["next", "reward"][a : e + 1].sum()) for a, e in zip(starts, ends(lone))]
+    assert summary["episode_returns"] == pytest.approx(returns, rel=1e-6)
+    limit = sum(bool(lone["next", "truncated"].reshape(-1)[e]) for e in ends(lone))
+    assert summary["episodes_at_time_limit"] == limit == (4 if kwargs["env"] == "fetch_reach" else limit)
 
 
 def test_chunked_explanations_equal_one_pass():

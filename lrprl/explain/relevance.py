@@ -20,6 +20,7 @@ from lrprl.lrp import make_rule
 from lrprl.lrp.algorithm import (
     RELEVANCE_TOPIC,
     algorithm1,
+    episode_summary,
     relevance_message,
     rollout_states,
     scores,
@@ -157,23 +158,6 @@ def explain_policy(actor, config, episodes, rule, sign: str = "signed", seed_at:
         "actions": list(graph.action_names),
         "entities": list(graph.entities),
     } | episode_summary(states)
-
-
-def episode_summary(states) -> dict:
-    """The explained episodes themselves, from the visited states (episodes concatenated in order,
-    each ending at its ``done``): each one's return and length, and how many reached the time
-    limit (``truncated``) rather than ending (a fall, a success)."""
-    done = states["next", "done"].reshape(-1)
-    ends = (torch.nonzero(done).flatten() + 1).tolist()
-    if not ends or ends[-1] != len(done):  # (an episode cut at max_steps)
-        ends.append(len(done))
-    reward, truncated = states["next", "reward"].reshape(-1).double(), states["next", "truncated"].reshape(-1)
-    starts = [0, *ends[:-1]]
-    return {
-        "episode_returns": [float(reward[a:b].sum()) for a, b in zip(starts, ends)],
-        "episode_lengths": [b - a for a, b in zip(starts, ends)],
-        "episodes_at_time_limit": int(sum(bool(truncated[b - 1]) for b in ends)),
-    }
 
 
 def log_relevance(run_dir: Path, message: dict) -> None:

@@ -101,6 +101,23 @@ def rollout_states(options: EnvOptions, seed: int, actor, episodes: int, max_ste
     return torch.cat([torch.cat(v, 0) for v in visited], 0), graph
 
 
+def episode_summary(states) -> dict:
+    """The episodes of :func:`rollout_states`, from its states (episodes concatenated in order,
+    each ending at its ``done``): each one's return and length, and how many reached the time
+    limit (``truncated``) rather than ending (a fall, a success)."""
+    done = states["next", "done"].reshape(-1)
+    ends = (torch.nonzero(done).flatten() + 1).tolist()
+    if not ends or ends[-1] != len(done):  # (an episode cut at max_steps)
+        ends.append(len(done))
+    reward, truncated = states["next", "reward"].reshape(-1).double(), states["next", "truncated"].reshape(-1)
+    starts = [0, *ends[:-1]]
+    return {
+        "episode_returns": [float(reward[a:b].sum()) for a, b in zip(starts, ends)],
+        "episode_lengths": [b - a for a, b in zip(starts, ends)],
+        "episodes_at_time_limit": int(sum(bool(truncated[b - 1]) for b in ends)),
+    }
+
+
 def average(per_step: torch.Tensor, sign: str = "signed") -> torch.Tensor:
     """Line 13: the mean over steps of ``R`` (``sign="abs"``: of ``|R|``)."""
     if sign not in SIGNS:
