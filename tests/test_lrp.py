@@ -221,7 +221,7 @@ def test_the_batched_episodes_are_the_lone_envs_episodes_one_after_another(kwarg
     summary = episode_summary(batched)  # each episode's length and return, as the lone env's ended
     starts = [0, *[e + 1 for e in ends(lone)[:-1]]]
     assert summary["episode_lengths"] == [e + 1 - a for a, e in zip(starts, ends(lone))]
-    returns = [float(lone["next", "reward"][a : e + 1].sum()) for a, e in zip(starts, ends(lone))]
+    returns = [float(lone["next", "reward"][a : e + 1].double().sum()) for a, e in zip(starts, ends(lone))]
     assert summary["episode_returns"] == pytest.approx(returns, rel=1e-6)
     limit = sum(bool(lone["next", "truncated"].reshape(-1)[e]) for e in ends(lone))
     assert summary["episodes_at_time_limit"] == limit == (4 if kwargs["env"] == "fetch_reach" else limit)
