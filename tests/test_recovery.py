@@ -353,3 +353,27 @@ def test_a_refused_relaunch_leaves_the_report_counting_the_run_it_refused_to_tou
     assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == files  # .hydra/ too
     (row,) = collect([tmp_path / "sweep"])
     assert row["status"] == "done" and row["error"] is None, row
+
+
+def test_a_resumed_run_says_it_is_running_until_it_ends(tmp_path, monkeypatch):
+    """A stopped run's result.json (here: terminated) is its last stop's; once relaunched and
+    training again it says ``running`` (lrprl-report shows it so), then its end's status."""
+    import lrprl.sac.loop
+
+    cfg = config("env=fetch_reach", "net=mlp")
+    train_run(cfg, tmp_path)
+    stopped = json.loads((tmp_path / "result.json").read_text()) | {
+        "status": "terminated",
+        "error": "SIGTERM",
+    }
+    (tmp_path / "result.json").write_text(json.dumps(stopped))
+    seen, together = [], lrprl.sac.loop.train_together
+
+    def spy(members, *args, **kwargs):
+        seen.append(json.loads((tmp_path / "result.json").read_text()))
+        return together(members, *args, **kwargs)
+
+    monkeypatch.setattr(lrprl.sac.loop, "train_together", spy)
+    done = train_run(cfg, tmp_path)
+    assert [s["status"] for s in seen] == ["running"] and "error" not in seen[0]
+    assert seen[0]["frames"] == stopped["frames"] and done["status"] == "done"

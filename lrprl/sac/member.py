@@ -186,6 +186,8 @@ def open_member(config: dict, chash: str, run_dir: Path, source, device, on_eval
         result.update(status="failed", error=f"{type(e).__name__}: {e}", **Progress().summary(1))
         write_result(run_dir, result)
         raise
+    if (run_dir / run.RESULT).is_file():  # a stopped run resumed: running again, not its last stop's status
+        write_result(run_dir, result | progress.summary(config["budget"]["final_k"]))
     qvalues = (q1.to(device).module, q2.to(device).module)
     member = Member(
         config,
