@@ -73,9 +73,8 @@ def lock(run_dir):
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        holder = path.read_text().strip() or "another process"
         os.close(fd)
-        raise RunLocked(f"{run_dir} is being trained by {holder}; not starting a second trainer") from None
+        raise _locked(run_dir, path) from None
     try:
         os.ftruncate(fd, 0)
         holder = {
@@ -89,9 +88,13 @@ def lock(run_dir):
         os.close(fd)  # releases the lock
 
 
+def _locked(run_dir, path: Path) -> RunLocked:  # naming the holder the lock file records
+    holder = path.read_text().strip() or "another process"
+    return RunLocked(f"{run_dir} is being trained by {holder}; not starting a second trainer")
+
+
 def check_unlocked(run_dir) -> None:
-    """:class:`RunLocked` if a live trainer holds ``run_dir`` now (told before torch loads;
-    :func:`lock` takes the lock itself when training starts). Writes nothing."""
+    """:class:`RunLocked` if a live trainer holds ``run_dir`` now (before torch loads); writes nothing."""
     path = Path(run_dir) / LOCK
     if not path.is_file():
         return
@@ -99,8 +102,7 @@ def check_unlocked(run_dir) -> None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        holder = path.read_text().strip() or "another process"
-        raise RunLocked(f"{run_dir} is being trained by {holder}; not starting a second trainer") from None
+        raise _locked(run_dir, path) from None
     finally:
         os.close(fd)  # (released at once if it was taken)
 
